@@ -11,6 +11,7 @@ import hashlib
 import json
 import math
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -134,11 +135,35 @@ class ScenarioGridSection(_Section):
 
 class SensorSection(_Section):
     sample_rate: float | None = Field(None, gt=0, description="Hz; none: the grid rate")
-    snr_db: float | None = Field(None, description="sensor noise; none: noise-free")
+    snr_db: float | list[float] | None = Field(
+        None,
+        description="sensor SNR in dB (eq.: noise power = signal power / 10^(snr/10)); a list makes "
+        "it a scenario axis (one recording per SNR, same physics); none: noise-free",
+    )
     tacho_pulses_per_revolution: int = Field(1, ge=1)
     outputs: list[
         Literal["acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho", "transmission_error", "mesh_force"]
     ] = ["acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho"]
+
+
+    @model_validator(mode="after")
+    def _check_snr(self) -> "SensorSection":
+        if isinstance(self.snr_db, list):
+            if not self.snr_db:
+                raise ValueError("snr_db: give at least one SNR, or leave it out for noise-free recordings")
+            if len(set(self.snr_db)) != len(self.snr_db):
+                raise ValueError(f"snr_db: the SNRs must be distinct, got {self.snr_db}")
+        for snr in self.snr_levels:
+            if snr is not None and not math.isfinite(snr):
+                raise ValueError(f"snr_db: must be finite (leave it out for noise-free recordings), got {snr}")
+        return self
+
+    @property
+    def snr_levels(self) -> list[float | None]:
+        """The SNR of each sensor variant; [None] for noise-free recordings."""
+        if isinstance(self.snr_db, list):
+            return list(self.snr_db)
+        return [self.snr_db]
 
 
 class SimulateSection(_Section):
@@ -375,9 +400,7 @@ def parse_config(data: dict, source: str = "config") -> Config:
     return config
 
 
-def load_config(path: str | Path) -> tuple[Config, bytes]:
-    """Read and validate a TOML config; returns the config and the file's bytes."""
-    path = Path(path)
+def _read_toml(path: Path) -> tuple[dict, bytes]:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -385,12 +408,79 @@ def load_config(path: str | Path) -> tuple[Config, bytes]:
     except OSError as error:
         raise ConfigError(f"{path}: cannot read the config file ({error.strerror})") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8")), raw
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a UTF-8 text file; expected a TOML config") from None
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: not valid TOML: {error}") from None
-    return parse_config(data, str(path)), raw
+
+
+def merge_tables(base: dict, update: dict) -> dict:
+    """``update`` laid over ``base``: tables merge key by key, any other value replaces."""
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge_tables(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _with_base(path: Path, data: dict, chain: tuple[Path, ...] = ()) -> dict:
+    """Resolve ``extends = "other.toml"`` (relative to the file): the file laid over its base."""
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: extends: expected the path of a base config, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{path}: extends: {base_name} extends this file again (a cycle)")
+    base, _ = _read_toml(base_path)
+    return merge_tables(_with_base(base_path, base, chain + (path.resolve(),)), data)
+
+
+def parse_override(assignment: str) -> tuple[list[str], object]:
+    """``section.key=value`` -> (["section", "key"], value); the value is read as a TOML
+    value (numbers, booleans, lists, quoted strings), else taken as a bare string."""
+    field, sep, text = assignment.partition("=")
+    keys = [k.strip() for k in field.split(".")]
+    if not sep or not all(keys):
+        raise ConfigError(f"--set {assignment}: expected section.key=value, e.g. simulate.revolutions=20")
+    try:
+        value = tomllib.loads(f"value = {text.strip()}")["value"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    return keys, value
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    """Apply ``--set section.key=value`` assignments to a config mapping (a new mapping)."""
+    for assignment in overrides:
+        keys, value = parse_override(assignment)
+        update: object = value
+        for key in reversed(keys):
+            update = {key: update}
+        node = data
+        for depth, key in enumerate(keys[:-1]):
+            node = node.get(key, {}) if isinstance(node, dict) else None
+            if node is not None and not isinstance(node, dict):
+                raise ConfigError(f"--set {assignment}: {'.'.join(keys[: depth + 1])} is a value, not a section")
+        data = merge_tables(data, update)  # type: ignore[arg-type]
+    return data
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> tuple[Config, bytes]:
+    """Read and validate a TOML config; returns the config and the file's bytes.
+
+    A config may start from another (``extends = "base.toml"``, relative to the file) and
+    change only what differs; ``overrides`` are ``--set section.key=value`` assignments,
+    applied last."""
+    path = Path(path)
+    data, raw = _read_toml(path)
+    data = apply_overrides(_with_base(path, data), overrides)
+    source = str(path) if not overrides else f"{path} (with --set {' '.join(overrides)})"
+    return parse_config(data, source), raw
 
 
 def resolved(config: Config) -> dict:

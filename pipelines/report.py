@@ -29,6 +29,10 @@ report.json schema ("gearcm-report/1"); every NaN / infinity is written as null:
                          n_healthy_windows, n_cracked_recordings, detection_rate,
                          false_alarm_rate, auc, healthy_source, twin_group,
                          twin_shared_by} ... ],
+      "scenario_matrix": {         # the paper's layout: scenarios x feature sets
+        "protocol": str | null, "detectors": {feature_set: detector}, "cell": "auc / detection_rate",
+        "rows": [ {internal_setting, wind, severity_percent, <feature_set>: "0.98 / 0.75", ...} ... ]
+      },
       "failures": [ {detector, feature_set, protocol, fold, reason} ... ],
       "figures": [ {name, file, caption} ... ],   # file relative to out_dir
       "figure_errors": [ {name, reason} ... ]     # figures that could not be drawn
@@ -57,7 +61,8 @@ from .mcap_io import atomic_output, atomic_write_json, atomic_write_text
 from .features_stage import shaft_and_teeth
 
 SCHEMA = "gearcm-report/1"
-REPORT_KEYS = ("schema", "verdict", "summary", "provenance", "metrics", "per_scenario", "failures", "figures", "figure_errors")
+REPORT_KEYS = ("schema", "verdict", "summary", "provenance", "metrics", "per_scenario", "scenario_matrix", "failures",
+               "figures", "figure_errors")
 METRIC_KEYS = ("detector", "feature_set", "protocol", "fold", "metric", "value", "ci_low", "ci_high",
                "n_test_windows", "n_test_groups")
 PROTOCOL_NAMES = {
@@ -598,6 +603,44 @@ def scenario_table(result, summary):
     return out.reset_index(drop=True)
 
 
+def _matrix_protocol(result) -> str | None:
+    """Leave-one-wind-out when evaluated (the paper's question: does it hold under turbulent
+    wind it was not trained on?), else the first protocol."""
+    protocols = list(dict.fromkeys(result.per_scenario["protocol"])) if result.per_scenario is not None else []
+    if not protocols:
+        return None
+    return "leave_one_wind_out" if "leave_one_wind_out" in protocols else protocols[0]
+
+
+def scenario_matrix(result):
+    """The paper's layout: one row per scenario (internal setting x wind x severity), one
+    column per feature set, each cell "AUC / detection rate" of that feature set's best
+    detector (highest pooled AUC) under :func:`_matrix_protocol`. Returns (protocol,
+    frame, {feature_set: detector})."""
+    import pandas as pd
+
+    protocol = _matrix_protocol(result)
+    auc = _pooled(result.metrics)
+    if protocol is None or auc is None or auc.empty:
+        return protocol, pd.DataFrame(), {}
+    auc = auc[(auc["protocol"] == protocol) & np.isfinite(auc["value"].astype(float))]
+    chosen = {}
+    for feature_set, rows in auc.groupby("feature_set", sort=False):
+        chosen[feature_set] = str(rows.sort_values("value", ascending=False, kind="stable")["detector"].iloc[0])
+    ps = result.per_scenario[result.per_scenario["protocol"] == protocol]
+    table = None
+    for feature_set, detector in chosen.items():
+        t = ps[(ps["feature_set"] == feature_set) & (ps["detector"] == detector)]
+        cells = t.assign(**{feature_set: [f"{_fmt(a)} / {_fmt(d)}" for a, d in zip(t["auc"], t["detection_rate"])]})
+        cells = cells[["internal_setting", "wind", "severity_percent", feature_set]]
+        table = cells if table is None else table.merge(cells, on=["internal_setting", "wind", "severity_percent"], how="outer")
+    if table is None or table.empty:
+        return protocol, pd.DataFrame(), chosen
+    table = table.sort_values(["internal_setting", "wind", "severity_percent"], kind="stable").reset_index(drop=True)
+    table["severity_percent"] = [f"{x:g}" for x in table["severity_percent"]]
+    return protocol, table.fillna("n/a"), chosen
+
+
 def _md_table(frame) -> str:
     if frame is None or frame.empty:
         return "_(no rows)_\n"
@@ -619,6 +662,11 @@ def _html_table(frame) -> str:
 
 
 # --------------------------------------------------------------------------- write
+
+
+def _matrix_document(result) -> dict[str, Any]:
+    protocol, table, chosen = scenario_matrix(result)
+    return {"protocol": protocol, "detectors": chosen, "cell": "auc / detection_rate", "rows": _records(table)}
 
 
 def build_report(result, frame, provenance: dict, dataset_dir=None, figures: list | None = None,
@@ -645,6 +693,7 @@ def build_report(result, frame, provenance: dict, dataset_dir=None, figures: lis
         "provenance": prov,
         "metrics": _records(result.metrics[metric_cols]),
         "per_scenario": _records(result.per_scenario),
+        "scenario_matrix": _matrix_document(result),
         "failures": _records(result.failures),
         "figures": figures or [],
         "figure_errors": figure_errors or [],
@@ -687,7 +736,7 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
     figs.add("severity", "Detection against crack severity (cracked windows of each severity vs the healthy windows), "
              "best detector, with 95 % cluster-bootstrap intervals.",
              lambda: _fig_by(result, summary, sev, frame, "crack severity [%]"))
-    if "label.snr_db" in frame.columns:
+    if "label.snr_db" in frame.columns and frame["label.snr_db"].dropna().nunique() > 1:
         figs.add("snr", "Detection against sensor SNR, best detector.",
                  lambda: _fig_by(result, summary, "label.snr_db", frame, "SNR [dB]"))
 
@@ -703,6 +752,12 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
     scen_title = (f"Per scenario ({best['detector']} on {best['feature_set']}, {best.get('protocol')})"
                   if best else "Per scenario")
 
+    matrix_protocol, matrix, chosen = scenario_matrix(result)
+    matrix_title = f"The scenarios side by side ({matrix_protocol})"
+    matrix_caption = ("Each cell: AUC of the scenario's cracked windows against its healthy twin / detection rate at "
+                      "the verdict threshold, for each feature set's best detector under this protocol ("
+                      + ", ".join(f"{fs}: {d}" for fs, d in chosen.items()) + ").")
+
     md = ["# gearcm detection report", "", "## Verdict", "", verdict, ""]
     for item in figs.items:
         md += [f"![{item['name']}]({item['file']})", "", f"*{item['caption']}*", ""]
@@ -710,7 +765,9 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
         md += [f"> figure {item['name']} not drawn: {item['reason']}", ""]
     md += ["## Metrics (pooled over folds)", "",
            "AUC with 95 % cluster-bootstrap interval; balanced accuracy of the verdicts; detection rate at 1 % / 5 % "
-           "false-alarm rate read off the test ROC.", "", _md_table(metrics), f"## {scen_title}", "", _md_table(scenarios)]
+           "false-alarm rate read off the test ROC.", "", _md_table(metrics),
+           f"## {matrix_title}", "", matrix_caption, "", _md_table(matrix),
+           f"## {scen_title}", "", _md_table(scenarios)]
     if failures is not None and len(failures):
         md += ["## Failures", "", _md_table(failures)]
     md += ["## Provenance", "", "| key | value |", "|---|---|"]
@@ -729,6 +786,7 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
     for item in figs.errors:
         body.append(f"<p><em>figure {html.escape(item['name'])} not drawn: {html.escape(item['reason'])}</em></p>")
     body.append("<h2>Metrics (pooled over folds)</h2>" + _html_table(metrics))
+    body.append(f"<h2>{html.escape(matrix_title)}</h2><p>{html.escape(matrix_caption)}</p>" + _html_table(matrix))
     body.append(f"<h2>{html.escape(scen_title)}</h2>" + _html_table(scenarios))
     if failures is not None and len(failures):
         body.append("<h2>Failures</h2>" + _html_table(failures))

@@ -8,6 +8,7 @@ realisation, scenario).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import zlib
@@ -56,6 +57,7 @@ class RecordingJob:
     crack: ToothCrack | None
     wind_seed: int
     noise_seed: int
+    snr_db: float | None = None
 
     def labels(self) -> dict[str, str]:
         return {
@@ -71,6 +73,7 @@ class RecordingJob:
             "realisation": str(self.realisation),
             "wind_seed": str(self.wind_seed),
             "noise_seed": str(self.noise_seed),
+            **({} if self.snr_db is None else {"snr_db": repr(float(self.snr_db))}),
         }
 
 
@@ -78,7 +81,7 @@ def _stream_seed(*key: int) -> int:
     return int(np.random.SeedSequence(list(key)).generate_state(1, dtype=np.uint32)[0])
 
 
-def _severity_tag(severity: float) -> str:
+def _number_tag(severity: float) -> str:
     return f"{severity:g}".replace(".", "p")
 
 
@@ -97,28 +100,31 @@ def plan_recordings(config: Config) -> list[RecordingJob]:
             )
         except ValueError as error:
             raise ConfigError(f"simulate.scenarios.internal_settings.{setting}: {error}") from None
-        for severity in sim.scenarios.severities_percent:
-            for wind in sim.scenarios.wind:
-                scenario = f"{setting}-sev{_severity_tag(severity)}-{wind}"
-                for r in range(sim.realisations):
-                    wind_seed = _stream_seed(seed, _WIND_STREAM, r)
-                    noise_seed = _stream_seed(seed, _NOISE_STREAM, r, zlib.crc32(scenario.encode()))
-                    for health in ("healthy", "cracked"):
-                        jobs.append(
-                            RecordingJob(
-                                recording_id=f"{scenario}-r{r}-{health}",
-                                scenario=scenario,
-                                internal_setting=setting,
-                                severity_percent=float(severity),
-                                wind=wind,
-                                realisation=r,
-                                health=health,
-                                physical=physical,
-                                crack=sim.tooth_crack(severity) if health == "cracked" else None,
-                                wind_seed=wind_seed,
-                                noise_seed=noise_seed,
-                            )
+        snrs = sim.sensor.snr_levels
+        for severity, wind, snr in itertools.product(sim.scenarios.severities_percent, sim.scenarios.wind, snrs):
+            # An SNR axis adds noise variants of one physical run: same wind, own noise.
+            snr_tag = f"-snr{_number_tag(snr)}" if len(snrs) > 1 else ""
+            scenario = f"{setting}-sev{_number_tag(severity)}-{wind}{snr_tag}"
+            for r in range(sim.realisations):
+                wind_seed = _stream_seed(seed, _WIND_STREAM, r)
+                noise_seed = _stream_seed(seed, _NOISE_STREAM, r, zlib.crc32(scenario.encode()))
+                for health in ("healthy", "cracked"):
+                    jobs.append(
+                        RecordingJob(
+                            recording_id=f"{scenario}-r{r}-{health}",
+                            scenario=scenario,
+                            internal_setting=setting,
+                            severity_percent=float(severity),
+                            wind=wind,
+                            realisation=r,
+                            health=health,
+                            physical=physical,
+                            crack=sim.tooth_crack(severity) if health == "cracked" else None,
+                            wind_seed=wind_seed,
+                            noise_seed=noise_seed,
+                            snr_db=snr,
                         )
+                    )
     return jobs
 
 
@@ -179,7 +185,7 @@ def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarr
             record_samples=sim.record_samples,
             outputs=tuple(sim.sensor.outputs),
             tacho_pulses_per_revolution=sim.sensor.tacho_pulses_per_revolution,
-            snr_db=sim.sensor.snr_db,
+            snr_db=job.snr_db,
             noise_rng=np.random.default_rng(job.noise_seed),
         )
     except ValueError as error:

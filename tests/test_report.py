@@ -164,7 +164,25 @@ def test_markdown_references_the_figure_files(evaluated):
     assert len(refs) == 6
     assert all(r.startswith("figures/") and (out / r).is_file() for r in refs)
     assert "## Verdict" in md and "| detector | feature_set | protocol | auc |" in md
-    assert md.count("\n| first |") + md.count("\n| second |") + md.count("\n| third |") == 18
+    # the paper's layout (18 scenario rows, a column per feature set) and the best pair's rows
+    assert md.count("\n| first |") + md.count("\n| second |") + md.count("\n| third |") == 2 * 18
+    assert "| internal_setting | wind | severity_percent | mrdmd | wavelet | fourier |" in md
+
+
+def test_scenario_matrix_has_every_scenario_and_feature_set(evaluated):
+    doc = json.loads((evaluated["out"] / "report.json").read_text())
+    matrix = doc["scenario_matrix"]
+    assert matrix["protocol"] == "leave_one_wind_out"
+    assert set(matrix["detectors"]) == {"mrdmd", "wavelet", "fourier"}
+    keys = {(r["internal_setting"], r["wind"], r["severity_percent"]) for r in matrix["rows"]}
+    assert len(matrix["rows"]) == len(keys) == 18
+    # every cell agrees with the per-scenario row of the chosen detector
+    per = {(r["feature_set"], r["detector"], r["internal_setting"], r["wind"], float(r["severity_percent"])): r
+           for r in doc["per_scenario"] if r["protocol"] == "leave_one_wind_out"}
+    for row in matrix["rows"]:
+        for fs, det in matrix["detectors"].items():
+            source = per[(fs, det, row["internal_setting"], row["wind"], float(row["severity_percent"]))]
+            assert row[fs].endswith(f"{source['detection_rate']:.2f}")
 
 
 def test_report_without_dataset_skips_signal_figures(evaluated, tmp_path):
