@@ -16,8 +16,7 @@ $(VENV)/.dev: $(VENV)/.base
 	touch $@
 
 demo: $(VENV)/.base
-	$(VENV)/bin/gearcm simulate configs/paper.toml --out runs/paper/dataset
-	$(VENV)/bin/gearcm features runs/paper/dataset --config configs/paper.toml --out runs/paper
+	$(VENV)/bin/gearcm run configs/paper.toml --out runs/paper
 
 test: $(VENV)/.dev
 	$(PY) -m pytest -q

@@ -324,9 +324,6 @@ def detect_evaluate(
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel (feature set, detector) tasks.")] = 1,
 ) -> None:
     """Evaluate detectors x feature sets x protocols and write the reports."""
-    from rich.console import Console
-    from rich.table import Table
-
     from .detect_stage import read_table, evaluate_features, load_detect_section
     from .report import summarise, write_report
 
@@ -338,8 +335,16 @@ def detect_evaluate(
     result = evaluate_features(features_table, section, frame=frame, n_jobs=jobs)
     target = write_report(out, result, frame, provenance, dataset_dir=dataset,
                           components_dir=features_table.parent / "components")
-    summary = summarise(result)
-    table = Table(title=f"AUC of the best pair per protocol ({time.perf_counter() - started:.1f} s)")
+    _print_verdict_table(summarise(result), f"{time.perf_counter() - started:.1f} s")
+    typer.echo(f"wrote {target} (and report.json, report.md in {out})")
+
+
+def _print_verdict_table(summary: dict, note: str) -> None:
+    """The best (detector, feature set) per protocol, and the best of each family."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"AUC of the best pair per protocol ({note})")
     for column in ("protocol", "detector", "feature set", "AUC", "95 % CI"):
         table.add_column(column)
     best = summary["best"]
@@ -351,7 +356,66 @@ def detect_evaluate(
             auc = "n/a" if numbers["auc"] is None else f"{numbers['auc']:.2f}"
             table.add_row(protocol, best["detector"], best["feature_set"], auc, ci)
     Console().print(table)
-    typer.echo(f"wrote {target} (and report.json, report.md in {out})")
+
+
+# --------------------------------------------------------------------------- run
+
+SetOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Override a config value: section.key=value (repeatable), e.g. simulate.revolutions=20."),
+]
+ExecutorOption = Annotated[
+    str, typer.Option("--executor", help="Where simulate and features tasks run: local, dask or dask-local.")
+]
+AddressOption = Annotated[
+    Optional[str], typer.Option("--address", help="Dask scheduler for --executor dask, e.g. tcp://10.0.0.5:8786.")
+]
+RunJobsOption = Annotated[
+    Optional[int], typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")
+]
+
+
+def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, wait):
+    from .build import run_pipeline
+    from .executors import ExecutorSpec
+
+    console = _stderr_console()
+
+    @contextlib.contextmanager
+    def progress(stage: str):
+        with _progress_bar(stage, console) as (bar, callback):
+            yield callback
+
+    spec = ExecutorSpec(kind=executor, workers=jobs, address=address)  # type: ignore[arg-type]
+    return run_pipeline(config, out, overrides=overrides or (), force=force or (), executor=spec, wait=wait,
+                        log=lambda line: console.print(line, markup=False, highlight=False, soft_wrap=True),
+                        progress=progress)
+
+
+@app.command()
+@user_errors
+def run(
+    config: ConfigArg,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
+    overrides: SetOption = None,
+    force: Annotated[
+        Optional[list[str]], typer.Option("--force", help="Rerun a stage regardless: simulate, features, evaluate or all.")
+    ] = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
+    jobs: RunJobsOption = None,
+    wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = False,
+) -> None:
+    """Run simulate -> features -> evaluate and the report; each stage is cached by content
+    and reruns only when what it depends on changed (recorded in OUT/gearcm.lock)."""
+    started = time.perf_counter()
+    outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait)
+    report = json.loads((outcome.out / "report" / "report.json").read_text())
+    ran = [s.name for s in outcome.stages if s.ran]
+    _print_verdict_table(report["summary"], f"{time.perf_counter() - started:.1f} s; "
+                         + (f"ran {', '.join(ran)}" if ran else "nothing to rerun"))
+    typer.echo(report["verdict"])
+    typer.echo(f"report: {outcome.report}")
 
 
 def main() -> None:

@@ -9,8 +9,6 @@ config's hash and the package version.
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -20,6 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from . import __version__
 from .config import FeaturesSection, section_hash
+from .executors import ExecutorSpec, TaskPool
 from .errors import ConfigError, DataError
 from .mcap_io import DatasetFileError, atomic_output, read_recording, sha256_file
 
@@ -46,7 +45,29 @@ def read_manifest(dataset: Path) -> tuple[dict, str]:
         manifest["recordings"]
     except (ValueError, KeyError, TypeError):
         raise DataError(f"{manifest_path}: not a valid gearcm manifest") from None
+    except OSError as error:
+        raise DataError(f"{manifest_path}: cannot read the manifest ({error.strerror})") from None
+    _check_entries(manifest_path, manifest)
     return manifest, sha256_file(manifest_path)
+
+
+def _check_entries(manifest_path: Path, manifest: dict) -> None:
+    """Each recording entry has a file name, a SHA-256 and labels with a recording_id."""
+    entries = manifest["recordings"] if isinstance(manifest, dict) else None
+    if not isinstance(entries, list):
+        raise DataError(f"{manifest_path}: not a valid gearcm manifest (recordings must be a list)")
+    for i, entry in enumerate(entries):
+        problem = None
+        if not isinstance(entry, dict):
+            problem = "is not a table"
+        elif not isinstance(entry.get("file"), str) or not entry["file"] or Path(entry["file"]).name != entry["file"]:
+            problem = "lacks a plain 'file' name"
+        elif not isinstance(entry.get("sha256"), str):
+            problem = "lacks 'sha256'"
+        elif not isinstance(entry.get("labels"), dict) or not isinstance(entry["labels"].get("recording_id"), str):
+            problem = "lacks 'labels.recording_id'"
+        if problem:
+            raise DataError(f"{manifest_path}: not a valid gearcm manifest (recordings[{i}] {problem})")
 
 
 def dataset_inputs(dataset: Path, manifest: dict, *, verify: bool = True) -> list[RecordingInput]:
@@ -75,25 +96,45 @@ def shaft_and_teeth(recording, path: str) -> tuple[float, int]:
     physical = recording.metadata.get("gearcm.parameters.physical", {})
     shaft = _float(derived, "shaft_frequency_hz")
     teeth = _float(physical, "teeth_driving")
-    if shaft is None or not shaft > 0:
+    if shaft is None or not (np.isfinite(shaft) and shaft > 0):
         raise DataError(f"{path}: no shaft frequency in the metadata (gearcm.parameters.derived)")
-    if teeth is None or teeth < 1:
+    if teeth is None or not (np.isfinite(teeth) and teeth >= 1):
         raise DataError(f"{path}: no tooth count in the metadata (gearcm.parameters.physical)")
     return shaft, int(teeth)
 
 
-def _scenario_columns(recording) -> dict[str, object]:
+def _check_signal(path: str, name: str, signal, shaft: float) -> None:
+    """DataError unless the analysed signal is finite, not constant, and sampled fast enough."""
+    samples = np.asarray(signal.samples, dtype=np.float64)
+    if samples.size and not np.all(np.isfinite(samples)):
+        raise DataError(f"{path}: channel {name!r} holds NaN or infinite values")
+    if samples.size > 1 and np.ptp(samples) == 0:
+        raise DataError(f"{path}: channel {name!r} is constant; nothing to analyse")
+    if not shaft < signal.sample_rate / 2:
+        raise DataError(
+            f"{path}: shaft frequency {shaft:g} Hz is not below half the sample rate of {name!r} "
+            f"({signal.sample_rate:g} Hz); the sample rate and shaft speed are inconsistent"
+        )
+
+
+def _scenario_columns(recording, path: str = "recording") -> dict[str, object]:
     """Scenario parameters as typed columns: labels, then the dimensionless groups."""
     columns: dict[str, object] = {}
     for key, value in recording.metadata.get("gearcm.labels", {}).items():
         columns[f"label.{key}"] = value
     for key, value in recording.metadata.get("gearcm.parameters.dimensionless", {}).items():
-        parsed = json.loads(value)
-        if isinstance(parsed, list):
-            for i, item in enumerate(parsed, 1):
-                columns[f"param.{key}.{i}"] = float(item)
-        else:
-            columns[f"param.{key}"] = float(parsed)
+        try:
+            parsed = json.loads(value)
+            if isinstance(parsed, list):
+                for i, item in enumerate(parsed, 1):
+                    columns[f"param.{key}.{i}"] = float(item)
+            else:
+                columns[f"param.{key}"] = float(parsed)
+        except (ValueError, TypeError):
+            raise DataError(
+                f"{path}: metadata gearcm.parameters.dimensionless.{key} = {value!r}; expected a number "
+                "or a JSON list of numbers"
+            ) from None
     return columns
 
 
@@ -113,6 +154,11 @@ class WindowFeatures:
         self.teeth = teeth
         self.spec = section.windows.spec()
         self.delay, self.length = window_size(self.spec, sample_rate, shaft_frequency)
+        if self.delay < 1:
+            raise ConfigError(
+                f"features.windows.delay_revolutions: {self.spec.delay_revolutions:g} revolutions give a delay of "
+                f"{self.delay} samples at {sample_rate:g} Hz and {shaft_frequency:g} Hz shaft speed; expected >= 1"
+            )
         self._wavelet_plan = None
 
     def _check_levels(self) -> None:
@@ -213,22 +259,31 @@ def _recording_features(item: RecordingInput, section: FeaturesSection, componen
         )
     signal = recording.signals[section.signal]
     samples = np.asarray(signal.samples, dtype=np.float64)
-    if not np.all(np.isfinite(samples)):
-        raise DataError(f"{item.path}: channel {section.signal!r} holds NaN or infinite values")
-    if np.ptp(samples) == 0:
-        raise DataError(f"{item.path}: channel {section.signal!r} is constant; nothing to analyse")
     shaft, teeth = shaft_and_teeth(recording, item.path)
+    _check_signal(item.path, section.signal, signal, shaft)
     angle = None
     if "tsa" in section.methods and "shaft_angle" in recording.signals:
-        angle = np.asarray(recording.signals["shaft_angle"].samples, dtype=np.float64)
-    calculator = WindowFeatures(section, signal.sample_rate, shaft, teeth)
+        angle_signal = recording.signals["shaft_angle"]
+        if angle_signal.sample_rate != signal.sample_rate or angle_signal.n_samples != signal.n_samples:
+            raise DataError(
+                f"{item.path}: channel 'shaft_angle' ({angle_signal.sample_rate:g} Hz, {angle_signal.n_samples} "
+                f"samples) does not match {section.signal!r} ({signal.sample_rate:g} Hz, {signal.n_samples} "
+                "samples); expected the same rate and length"
+            )
+        angle = np.asarray(angle_signal.samples, dtype=np.float64)
+        if not np.all(np.isfinite(angle)):
+            raise DataError(f"{item.path}: channel 'shaft_angle' holds NaN or infinite values")
+    try:
+        calculator = WindowFeatures(section, signal.sample_rate, shaft, teeth)
+    except ValueError as error:  # e.g. a window spec the features config cannot give
+        raise ConfigError(f"features.windows: {error}") from None
     starts = tile_windows(samples.size, calculator.length, section.windows.overlap)
     if starts.size == 0:
         raise DataError(
             f"{item.path}: {samples.size} samples are shorter than one window of {calculator.length} "
             f"(delay {calculator.delay} = {section.windows.delay_revolutions:g} revolutions + extra)"
         )
-    scenario = _scenario_columns(recording)
+    scenario = _scenario_columns(recording, item.path)
     rows = []
     saved: dict[str, list[np.ndarray]] = {}
     for index, start in enumerate(starts):
@@ -274,8 +329,12 @@ def extract_features(
     *,
     jobs: int | None = None,
     progress: Callable[[int, int, str], None] | None = None,
+    pool: TaskPool | None = None,
 ) -> Path:
-    """Compute the features of every recording of ``dataset`` into ``out/features.parquet``."""
+    """Compute the features of every recording of ``dataset`` into ``out/features.parquet``.
+
+    jobs: worker processes of the default local pool; pool: another executor
+    (:mod:`pipelines.executors`), which gives the same bytes."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -284,25 +343,24 @@ def extract_features(
     inputs = dataset_inputs(dataset, manifest)
     if not inputs:
         raise DataError(f"{dataset}: the manifest lists no recordings")
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory; expected a directory for {FEATURES_FILE}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise DataError(f"{out}: cannot create the output directory ({error.strerror})") from None
     components_dir = None
     if section.save_components:
         components_dir = str(out / COMPONENTS_DIR)
         Path(components_dir).mkdir(exist_ok=True)
-    workers = max(1, min(jobs or os.cpu_count() or 1, len(inputs)))
-    rows: list[dict[str, object]] = []
-    if workers == 1:
-        for i, item in enumerate(inputs, 1):
-            rows.extend(recording_features(item, section, components_dir))
-            if progress:
-                progress(i, len(inputs), item.recording_id)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(recording_features, item, section, components_dir): item for item in inputs}
-            for i, future in enumerate(as_completed(futures), 1):
-                rows.extend(future.result())
-                if progress:
-                    progress(i, len(inputs), futures[future].recording_id)
+    pool = pool or TaskPool(ExecutorSpec(workers=jobs))
+    batches = pool.run(
+        recording_features,
+        [(item, section, components_dir) for item in inputs],
+        names=[item.recording_id for item in inputs],
+        progress=progress,
+    )
+    rows = [row for batch in batches for row in batch]
     frame = _table(rows)
     table = pa.Table.from_pandas(frame, preserve_index=False)
     features_config = section.model_dump(mode="json")

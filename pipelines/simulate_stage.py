@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -31,6 +29,7 @@ from simulate import (
 
 from . import __version__
 from .config import Config, SimulateSection, config_hash, resolved
+from .executors import ExecutorSpec, TaskPool
 from .errors import ConfigError, DataError
 from .mcap_io import Recording, Signal, atomic_write_json, write_recording
 
@@ -287,8 +286,12 @@ def simulate_dataset(
     jobs: int | None = None,
     force: bool = False,
     progress: Callable[[int, int, str], None] | None = None,
+    pool: TaskPool | None = None,
 ) -> dict:
-    """Simulate every recording of ``config`` into ``out``; returns the manifest."""
+    """Simulate every recording of ``config`` into ``out``; returns the manifest.
+
+    jobs: worker processes of the default local pool; pool: another executor
+    (:mod:`pipelines.executors`), which gives the same bytes."""
     out = Path(out)
     digest = config_hash(config)
     _check_output_dir(out, digest, force)
@@ -298,23 +301,13 @@ def simulate_dataset(
     seeds = sorted({job.wind_seed for job in planned if job.wind == "turbulent"})
     torques = {seed: torque_series(config.simulate, seed) for seed in seeds}
     tasks = [(job, torques.get(job.wind_seed) if job.wind == "turbulent" else None) for job in planned]
-    workers = max(1, min(jobs or os.cpu_count() or 1, len(planned)))
-    entries: list[dict] = []
-    if workers == 1:
-        for i, (job, torque) in enumerate(tasks, 1):
-            entries.append(_simulate_and_write(job, torque, config, raw_config, str(out), digest))
-            if progress:
-                progress(i, len(planned), job.recording_id)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {
-                pool.submit(_simulate_and_write, job, torque, config, raw_config, str(out), digest): job
-                for job, torque in tasks
-            }
-            for i, future in enumerate(as_completed(futures), 1):
-                entries.append(future.result())
-                if progress:
-                    progress(i, len(planned), futures[future].recording_id)
+    pool = pool or TaskPool(ExecutorSpec(workers=jobs))
+    entries = pool.run(
+        _simulate_and_write,
+        [(job, torque, config, raw_config, str(out), digest) for job, torque in tasks],
+        names=[job.recording_id for job in planned],
+        progress=progress,
+    )
     entries.sort(key=lambda e: e["file"])
     manifest = {
         "dataset": {

@@ -1,0 +1,349 @@
+"""``gearcm run``: the whole chain, simulate -> features -> evaluate (with its report),
+each stage cached by content.
+
+A run directory holds::
+
+    OUT/gearcm.lock            # the artifacts' hashes and what each stage was built from
+    OUT/dataset/               # simulate: one MCAP per recording + manifest.json
+    OUT/features/              # features: features.parquet (+ components/ when saved)
+    OUT/report/                # evaluate: report.json, report.md, report.html, figures/
+
+A stage's **key** is the SHA-256 of its config sections (resolved, defaults included), the
+hashes of its upstream artifacts and the package version. A stage reruns when its key
+differs from the one in ``gearcm.lock``, when one of its outputs is missing or no longer has
+the recorded hash, or when forced; otherwise it is skipped. Every decision is reported
+with its reason -- the changed fields (``simulate.sensor.snr_db: 30.0 -> 20.0``), the
+upstream artifact that changed, the version -- as ``dvc repro`` does. A forced stage that
+rebuilds the same bytes leaves its downstream stages up to date.
+
+The lock is rewritten atomically after every completed stage, so a run interrupted at any
+point resumes from the last completed stage. One run at a time owns a run directory (an
+advisory lock on ``OUT/.gearcm.run.lock``); a second one waits (``wait=True``) or stops
+with a message naming the directory and the holder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import fcntl
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .config import Config, load_config, resolved, section_hash
+from .errors import ConfigError, DataError
+from .executors import ExecutorSpec, TaskPool, open_pool
+from .mcap_io import atomic_write_json, sha256_file
+
+__all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
+
+STAGES = ("simulate", "features", "evaluate")
+LOCK_FILE = "gearcm.lock"
+RUN_LOCK = ".gearcm.run.lock"
+LOCK_FORMAT = "gearcm-lock/1"
+DATASET_DIR, FEATURES_DIR, REPORT_DIR = "dataset", "features", "report"
+
+# The config sections each stage is built from.
+_SECTIONS = {"simulate": ("run", "simulate"), "features": ("features",), "evaluate": ("detect",)}
+_UPSTREAM = {"simulate": (), "features": ("simulate",), "evaluate": ("simulate", "features")}
+
+
+@dataclass
+class StageOutcome:
+    """What one stage did: ran (with reasons) or skipped (up to date), and its artifact."""
+
+    name: str
+    ran: bool
+    reasons: list[str]
+    artifact: str  # SHA-256 of the stage's main output (the manifest, the parquet, report.json)
+    seconds: float = 0.0
+
+
+@dataclass
+class RunOutcome:
+    out: Path
+    stages: list[StageOutcome] = field(default_factory=list)
+
+    @property
+    def report(self) -> Path:
+        return self.out / REPORT_DIR / "report.html"
+
+    @property
+    def dataset(self) -> Path:
+        return self.out / DATASET_DIR
+
+    @property
+    def features(self) -> Path:
+        return self.out / FEATURES_DIR / "features.parquet"
+
+
+def stage_sections(config: Config, stage: str) -> dict[str, Any]:
+    """The resolved config sections ``stage`` depends on."""
+    values = resolved(config)
+    return {name: values[name] for name in _SECTIONS[stage]}
+
+
+def _external_inputs(config: Config) -> dict[str, str]:
+    """Files a config points at (a torque file), by content."""
+    wind = config.simulate.wind
+    if getattr(wind, "path", None):
+        path = Path(wind.path)
+        if not path.is_file():
+            raise ConfigError(f"simulate.wind.path: {path} not found")
+        return {f"torque file {path}": sha256_file(path)}
+    return {}
+
+
+def stage_key(stage: str, sections: dict, inputs: dict[str, str]) -> str:
+    """The cache key of a stage: its sections, its upstream artifacts, the package version."""
+    return section_hash({"stage": stage, "sections": sections, "inputs": inputs, "version": __version__})
+
+
+def _flatten(values: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(values, dict):
+        out: dict[str, Any] = {}
+        for key, value in values.items():
+            out.update(_flatten(value, f"{prefix}.{key}" if prefix else str(key)))
+        return out
+    return {prefix: values}
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def changed_fields(before: dict, after: dict) -> list[str]:
+    """``a.b: old -> new`` for every leaf that differs between two section mappings."""
+    old, new = _flatten(before), _flatten(after)
+    lines = []
+    for key in sorted(set(old) | set(new)):
+        if old.get(key, "<unset>") != new.get(key, "<unset>"):
+            lines.append(f"{key}: {_short(old.get(key, '<unset>'))} -> {_short(new.get(key, '<unset>'))}")
+    return lines
+
+
+def _output_hashes(out: Path, stage: str) -> dict[str, str]:
+    """The files a completed stage produced, relative to ``out``, by SHA-256."""
+    if stage == "simulate":
+        base = out / DATASET_DIR
+        manifest = json.loads((base / "manifest.json").read_text())
+        files = {f"{DATASET_DIR}/{e['file']}": e["sha256"] for e in manifest["recordings"]}
+        files[f"{DATASET_DIR}/manifest.json"] = sha256_file(base / "manifest.json")
+        return files
+    base = out / (FEATURES_DIR if stage == "features" else REPORT_DIR)
+    return {
+        path.relative_to(out).as_posix(): sha256_file(path)
+        for path in sorted(base.rglob("*"))
+        if path.is_file() and not path.name.startswith(".")
+    }
+
+
+def _main_output(stage: str) -> str:
+    return {
+        "simulate": f"{DATASET_DIR}/manifest.json",
+        "features": f"{FEATURES_DIR}/features.parquet",
+        "evaluate": f"{REPORT_DIR}/report.json",
+    }[stage]
+
+
+def _outputs_problem(out: Path, recorded: dict[str, str]) -> str | None:
+    """Why the recorded outputs cannot be trusted any more, or None."""
+    for rel, sha in recorded.items():
+        path = out / rel
+        if not path.is_file():
+            return f"output missing: {rel}"
+        if sha256_file(path) != sha:
+            return f"output modified since it was built: {rel}"
+    return None
+
+
+def read_lock(out: Path) -> dict:
+    """The run directory's lock document ({} when there is none yet)."""
+    path = Path(out) / LOCK_FILE
+    if not path.exists():
+        return {}
+    try:
+        lock = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise DataError(f"{path}: not a readable gearcm lock file ({error}); remove it to rebuild") from None
+    if not isinstance(lock, dict) or lock.get("format") != LOCK_FORMAT:
+        raise DataError(f"{path}: not a gearcm lock file (format {LOCK_FORMAT} expected); remove it to rebuild")
+    return lock
+
+
+@contextlib.contextmanager
+def run_directory_lock(out: Path, *, wait: bool = False) -> Iterator[None]:
+    """Hold ``OUT/.gearcm.run.lock`` (flock) for the run; the second run waits or stops."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RUN_LOCK
+    fh = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise DataError(
+                f"{out}: another gearcm run is using this directory ({holder}); wait for it to finish, "
+                "pass --wait, or choose another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} since {_now()}\n")
+        fh.flush()
+        yield
+    finally:
+        fh.close()  # closing releases the lock
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _check_run_directory(out: Path, lock: dict) -> None:
+    if lock or not out.exists():
+        return
+    other = [p.name for p in out.iterdir() if p.name != RUN_LOCK]
+    if other:
+        raise DataError(
+            f"{out}: exists and is not a gearcm run directory (no {LOCK_FILE}; holds {', '.join(sorted(other)[:3])}"
+            f"{', ...' if len(other) > 3 else ''}); choose another --out"
+        )
+
+
+def _remove_stale(out: Path, before: dict[str, str], after: dict[str, str]) -> None:
+    """Delete files an earlier build of the stage made that the new build did not."""
+    for rel in set(before) - set(after):
+        with contextlib.suppress(FileNotFoundError):
+            (out / rel).unlink()
+
+
+Progress = Callable[[str], Any]
+
+
+def run_pipeline(
+    config_path: str | Path,
+    out: str | Path | None = None,
+    *,
+    overrides: Sequence[str] = (),
+    force: Sequence[str] = (),
+    executor: ExecutorSpec = ExecutorSpec(),
+    wait: bool = False,
+    log: Callable[[str], None] = lambda message: None,
+    progress: Callable[[str], Any] | None = None,
+) -> RunOutcome:
+    """Bring the run directory up to date with the config (module docstring).
+
+    force: stage names to rerun regardless ("all" for every stage); log: receives one line
+    per decision; progress: ``progress(stage)`` returns a context manager yielding a
+    ``(done, total, name)`` callback, or None for no progress display."""
+    unknown = [s for s in force if s not in (*STAGES, "all")]
+    if unknown:
+        raise ConfigError(f"--force: unknown stage {unknown[0]!r}; expected one of {', '.join(STAGES)} or all")
+    forced = set(STAGES) if "all" in force else set(force)
+    config_path = Path(config_path)
+    config, raw = load_config(config_path, overrides)
+    out = Path(out) if out is not None else Path("runs") / config.run.name
+    outcome = RunOutcome(out)
+    with run_directory_lock(out, wait=wait):
+        lock = read_lock(out)
+        _check_run_directory(out, lock)
+        lock = {
+            "format": LOCK_FORMAT,
+            "package_version": __version__,
+            "config": {"path": str(config_path), "sha256": hashlib.sha256(raw).hexdigest(), "overrides": list(overrides)},
+            "stages": dict(lock.get("stages", {})),
+        }
+        atomic_write_json(out / LOCK_FILE, lock)
+        artifacts: dict[str, str] = {}
+        with open_pool(executor) as pool:
+            for stage in STAGES:
+                sections = stage_sections(config, stage)
+                inputs = {f"{up} artifact": artifacts[up] for up in _UPSTREAM[stage]}
+                if stage == "simulate":
+                    inputs.update(_external_inputs(config))
+                key = stage_key(stage, sections, inputs)
+                previous = lock["stages"].get(stage)
+                reasons = _reasons(out, stage, previous, key, sections, inputs, forced)
+                if not reasons:
+                    artifacts[stage] = previous["artifact"]
+                    log(f"{stage}: up to date (its config sections, inputs and gearcm {__version__} are unchanged)")
+                    outcome.stages.append(StageOutcome(stage, False, [], previous["artifact"]))
+                    continue
+                log(f"{stage}: running ({'; '.join(reasons)})")
+                started = time.perf_counter()
+                _build_stage(stage, config, raw, out, pool, progress, executor)
+                seconds = time.perf_counter() - started
+                outputs = _output_hashes(out, stage)
+                _remove_stale(out, (previous or {}).get("outputs", {}), outputs)
+                artifacts[stage] = outputs[_main_output(stage)]
+                lock["stages"][stage] = {
+                    "key": key,
+                    "sections": sections,
+                    "inputs": inputs,
+                    "artifact": artifacts[stage],
+                    "outputs": outputs,
+                    "seconds": round(seconds, 3),
+                    "completed": _now(),
+                }
+                atomic_write_json(out / LOCK_FILE, lock)
+                unchanged = previous is not None and previous.get("artifact") == artifacts[stage]
+                log(f"{stage}: done in {seconds:.1f} s" + (" (same bytes as before)" if unchanged else ""))
+                outcome.stages.append(StageOutcome(stage, True, reasons, artifacts[stage], seconds))
+    return outcome
+
+
+def _reasons(out, stage, previous, key, sections, inputs, forced) -> list[str]:
+    reasons = []
+    if stage in forced:
+        reasons.append(f"--force {stage}")
+    if previous is None:
+        return reasons + [f"not built yet, no entry in {LOCK_FILE}"]
+    if previous.get("key") != key:
+        reasons += changed_fields(previous.get("sections", {}), sections)
+        for name in sorted(set(inputs) | set(previous.get("inputs", {}))):
+            before, after = previous.get("inputs", {}).get(name), inputs.get(name)
+            if before != after:
+                reasons.append(f"{name} changed ({(before or 'none')[:12]} -> {(after or 'none')[:12]})")
+        if not reasons:
+            reasons.append(f"gearcm version changed (built with another version than {__version__})")
+    problem = _outputs_problem(out, previous.get("outputs", {}))
+    if problem:
+        reasons.append(problem)
+    return reasons
+
+
+def _stage_progress(progress, stage):
+    return progress(stage) if progress is not None else contextlib.nullcontext(None)
+
+
+def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor) -> None:
+    if stage == "simulate":
+        from .simulate_stage import simulate_dataset
+
+        with _stage_progress(progress, stage) as callback:
+            # The run owns OUT/dataset: a changed config replaces the earlier dataset.
+            simulate_dataset(config, raw, out / DATASET_DIR, force=True, progress=callback, pool=pool)
+    elif stage == "features":
+        from .features_stage import extract_features
+
+        with _stage_progress(progress, stage) as callback:
+            extract_features(out / DATASET_DIR, config.features, out / FEATURES_DIR, progress=callback, pool=pool)
+    else:
+        from .detect_stage import evaluate_features, read_table
+        from .report import write_report
+
+        features_path = out / FEATURES_DIR / "features.parquet"
+        frame, provenance = read_table(features_path)
+        workers = executor.workers if executor.kind == "local" else None
+        result = evaluate_features(features_path, config.detect, frame=frame, n_jobs=workers or os.cpu_count() or 1)
+        write_report(out / REPORT_DIR, result, frame, provenance, dataset_dir=out / DATASET_DIR,
+                     components_dir=out / FEATURES_DIR / "components")

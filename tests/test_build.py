@@ -1,0 +1,219 @@
+"""``gearcm run``: stage caching by content, the lock file, reasons, forcing, executors."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from pipelines.build import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
+from pipelines.cli import app
+from pipelines.errors import ConfigError, DataError
+from pipelines.executors import ExecutorSpec
+
+runner = CliRunner()
+
+TINY = """
+[run]
+name = "tiny"
+seed = 5
+
+[simulate]
+revolutions = 24
+transient_revolutions = 1
+
+[simulate.wind]
+duration = 60.0
+time_step = 0.1
+
+[simulate.scenarios]
+severities_percent = [16.0]
+wind = ["steady", "turbulent"]
+
+[simulate.scenarios.internal_settings]
+first = [0.01, 0.004, 0.002]
+second = [0.02, 0.001, 0.009]
+
+[simulate.sensor]
+sample_rate = 20000.0
+outputs = ["acceleration", "shaft_angle"]
+
+[features]
+methods = ["fourier", "tsa"]
+
+[features.windows]
+delay_revolutions = 3
+extra_samples = 1000
+levels = 3
+
+[detect]
+detectors = ["logistic"]
+feature_sets = ["fourier"]
+protocols = ["grouped_cv"]
+n_boot = 0
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def built(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "tiny"
+    lines: list[str] = []
+    outcome = run_pipeline(tiny, out, executor=ExecutorSpec(workers=2), log=lines.append)
+    return out, outcome, lines
+
+
+def _ran(outcome) -> list[str]:
+    return [s.name for s in outcome.stages if s.ran]
+
+
+def test_first_run_builds_every_stage_and_locks_every_artifact(built):
+    out, outcome, lines = built
+    assert _ran(outcome) == ["simulate", "features", "evaluate"]
+    lock = read_lock(out)
+    assert set(lock["stages"]) == {"simulate", "features", "evaluate"}
+    manifest = json.loads((out / "dataset" / "manifest.json").read_text())
+    outputs = lock["stages"]["simulate"]["outputs"]
+    assert {f"dataset/{e['file']}" for e in manifest["recordings"]} <= set(outputs)
+    assert len(manifest["recordings"]) == 2 * 2 * 2
+    # each stage's key inputs are its upstream artifacts
+    assert lock["stages"]["features"]["inputs"] == {"simulate artifact": lock["stages"]["simulate"]["artifact"]}
+    assert lock["stages"]["evaluate"]["inputs"]["features artifact"] == lock["stages"]["features"]["artifact"]
+    assert (out / "report" / "report.html").is_file()
+    assert all("not built yet" in line for line in lines if line.endswith(LOCK_FILE + ")"))
+
+
+def test_rerun_with_nothing_changed_does_nothing_and_says_why(built, tiny):
+    out, _, _ = built
+    before = (out / LOCK_FILE).read_bytes()
+    lines: list[str] = []
+    outcome = run_pipeline(tiny, out, log=lines.append)
+    assert _ran(outcome) == []
+    assert all("up to date" in line for line in lines) and len(lines) == 3
+    after = read_lock(out)
+    assert after["stages"] == json.loads(before)["stages"]
+
+
+def test_one_parameter_reruns_only_what_depends_on_it(built, tiny, tmp_path):
+    out, _, _ = built
+    lines: list[str] = []
+    outcome = run_pipeline(tiny, out, overrides=["detect.n_boot=5"], log=lines.append)
+    assert _ran(outcome) == ["evaluate"]
+    assert any("evaluate: running (detect.n_boot: 0 -> 5)" in line for line in lines)
+    assert read_lock(out)["config"]["overrides"] == ["detect.n_boot=5"]
+    # a features change reruns features and, its table being new, evaluate
+    lines.clear()
+    outcome = run_pipeline(tiny, out, overrides=["detect.n_boot=5", "features.windows.overlap=0.25"], log=lines.append)
+    assert _ran(outcome) == ["features", "evaluate"]
+    assert any("features.windows.overlap: 0.5 -> 0.25" in line for line in lines)
+    assert any("evaluate: running (features artifact changed" in line for line in lines)
+
+
+def test_forced_stage_with_the_same_bytes_leaves_downstream_up_to_date(built, tiny):
+    out, _, _ = built
+    run_pipeline(tiny, out)  # back to the file's values
+    lines: list[str] = []
+    outcome = run_pipeline(tiny, out, force=["features"], log=lines.append)
+    assert _ran(outcome) == ["features"]
+    assert any("features: running (--force features)" in line for line in lines)
+    assert any("same bytes as before" in line for line in lines)
+
+
+def test_modified_or_missing_output_is_rebuilt(built, tiny):
+    out, _, _ = built
+    parquet = out / "features" / "features.parquet"
+    parquet.write_bytes(parquet.read_bytes()[:-10])
+    lines: list[str] = []
+    outcome = run_pipeline(tiny, out, log=lines.append)
+    assert _ran(outcome) == ["features"]
+    assert any("output modified since it was built: features/features.parquet" in line for line in lines)
+    first = sorted((out / "dataset").glob("*.mcap"))[0]
+    first.unlink()
+    outcome = run_pipeline(tiny, out, log=lines.append)
+    assert _ran(outcome) == ["simulate"] and first.is_file()
+
+
+def test_a_smaller_grid_removes_the_recordings_it_no_longer_has(built, tiny):
+    out, _, _ = built
+    outcome = run_pipeline(tiny, out, overrides=["simulate.scenarios.wind=['steady']"])
+    assert _ran(outcome) == ["simulate", "features", "evaluate"]
+    files = sorted(p.name for p in (out / "dataset").glob("*.mcap"))
+    assert len(files) == 4 and all("steady" in f for f in files)
+    run_pipeline(tiny, out)
+    assert len(list((out / "dataset").glob("*.mcap"))) == 8
+
+
+def test_dask_local_cluster_builds_byte_identical_artifacts(built, tiny, tmp_path):
+    out, _, _ = built
+    run_pipeline(tiny, out)
+    other = tmp_path / "dask"
+    run_pipeline(tiny, other, executor=ExecutorSpec(kind="dask-local", workers=2))
+    ours, theirs = read_lock(out)["stages"], read_lock(other)["stages"]
+    for stage in ("simulate", "features"):
+        assert theirs[stage]["outputs"] == ours[stage]["outputs"]
+        assert theirs[stage]["artifact"] == ours[stage]["artifact"]
+
+
+def _hold_lock(out: str, ready, release) -> None:
+    with run_directory_lock(Path(out)):
+        ready.set()
+        release.wait(30)
+
+
+def test_second_run_on_the_same_directory_refuses_with_a_message(tiny, tmp_path):
+    out = tmp_path / "busy"
+    ctx = multiprocessing.get_context("spawn")
+    ready, release = ctx.Event(), ctx.Event()
+    holder = ctx.Process(target=_hold_lock, args=(str(out), ready, release))
+    holder.start()
+    try:
+        assert ready.wait(30)
+        with pytest.raises(DataError, match="another gearcm run is using this directory"):
+            run_pipeline(tiny, out)
+        result = runner.invoke(app, ["run", str(tiny), "--out", str(out)])
+        assert result.exit_code == 1 and "another gearcm run" in result.output
+    finally:
+        release.set()
+        holder.join(30)
+
+
+def test_run_refuses_a_directory_that_is_not_a_run(tiny, tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    with pytest.raises(DataError, match="not a gearcm run directory"):
+        run_pipeline(tiny, out)
+    assert (out / "thesis.tex").read_text() == "precious"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--force", "report"], "--force: unknown stage 'report'"),
+        (["--executor", "spark"], "--executor: expected one of local, dask, dask-local"),
+        (["--executor", "dask"], "--executor dask needs --address"),
+        (["--set", "simulate.revolutions"], "expected section.key=value"),
+    ],
+)
+def test_bad_run_options_name_the_option(tiny, tmp_path, args, message):
+    result = runner.invoke(app, ["run", str(tiny), "--out", str(tmp_path / "x"), *args])
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output
+
+
+def test_cli_run_prints_the_report_path_and_a_verdict_table(built, tiny):
+    out, _, _ = built
+    result = runner.invoke(app, ["run", str(tiny), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert f"report: {out / 'report' / 'report.html'}" in result.output
+    assert "AUC of the best pair per protocol" in result.output and "grouped_cv" in result.output
