@@ -226,7 +226,13 @@ def _remove_stale(out: Path, before: dict[str, str], after: dict[str, str]) -> N
             (out / rel).unlink()
 
 
-Progress = Callable[[str], Any]
+def _remove_interrupted_writes(directory: Path) -> None:
+    """Temp files of atomic writes that a killed run left behind (``.name.<hex>.tmp``);
+    never trusted, never listed, safe to delete while the run lock is held."""
+    if directory.is_dir():
+        for path in directory.rglob(".*.tmp"):
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
 
 
 def run_pipeline(
@@ -279,6 +285,7 @@ def run_pipeline(
                     outcome.stages.append(StageOutcome(stage, False, [], previous["artifact"]))
                     continue
                 log(f"{stage}: running ({'; '.join(reasons)})")
+                _remove_interrupted_writes(out / _main_output(stage).split("/")[0])
                 started = time.perf_counter()
                 _build_stage(stage, config, raw, out, pool, progress, executor)
                 seconds = time.perf_counter() - started

@@ -14,6 +14,8 @@ import typer
 
 from . import __version__
 from .errors import DataError, GearcmError
+from .history import history_command
+from .importers import import_command
 
 app = typer.Typer(
     name="gearcm",
@@ -406,8 +408,10 @@ def run(
     jobs: RunJobsOption = None,
     wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = False,
 ) -> None:
-    """Run simulate -> features -> evaluate and the report; each stage is cached by content
-    and reruns only when what it depends on changed (recorded in OUT/gearcm.lock)."""
+    """Run simulate, features, evaluate and the report, each stage cached by content.
+
+    A stage reruns only when what it depends on changed (its config sections, its upstream
+    artifacts, the gearcm version); OUT/gearcm.lock records every artifact's hash."""
     started = time.perf_counter()
     outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait)
     report = json.loads((outcome.out / "report" / "report.json").read_text())
@@ -418,6 +422,58 @@ def run(
     typer.echo(f"report: {outcome.report}")
 
 
+@app.command()
+@user_errors
+def evaluate(
+    config: ConfigArg,
+    db: Annotated[str, typer.Option("--db", help="History database: an SQLite path or a SQLAlchemy URL (PostgreSQL).")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
+    fail_on_regression: Annotated[
+        Optional[float],
+        typer.Option("--fail-on-regression", min=0.0, metavar="DELTA",
+                     help="Exit 3 when a metric falls by more than DELTA against the previous run of the same key."),
+    ] = None,
+    overrides: SetOption = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
+    jobs: RunJobsOption = None,
+    wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = True,
+) -> None:
+    """Run CONFIG (as `gearcm run`) and append its metrics to a history database.
+
+    One row per detector x feature set x protocol x metric, with the dataset hash, the code
+    version and a timestamp. Headless: no TTY needed, progress bars off, logs to stderr."""
+    from .config import load_config, resolved, section_hash
+    from .history import RunProvenance, append_evaluation, check_regressions, open_history
+
+    cfg, _ = load_config(config, overrides or ())
+    with open_history(db) as history:  # a bad --db fails before the run, not after it
+        outcome = _run_with_log(config, out, overrides, None, executor, address, jobs, wait)
+        report = json.loads((outcome.out / "report" / "report.json").read_text())
+        import pandas as pd
+
+        metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
+        provenance = report["provenance"]
+        run_id = append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
+            config_name=cfg.run.name,
+            config_hash=section_hash(resolved(cfg)),
+            dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
+            features_hash=provenance.get("gearcm.features_config_hash", ""),
+            details={"config_path": str(config), "overrides": list(overrides or ()), "run_dir": str(outcome.out),
+                     "stages_run": [s.name for s in outcome.stages if s.ran]},
+        ))
+        _stderr_console().print(f"history: run {run_id} appended to {history.display}", markup=False, highlight=False)
+        _print_verdict_table(report["summary"], f"history run {run_id}")
+        if fail_on_regression is not None:
+            check_regressions(history, run_id, fail_on_regression)
+            _stderr_console().print(f"no metric fell by more than {fail_on_regression:g} against the previous run",
+                                    markup=False, highlight=False)
+
+
+app.command("history")(user_errors(history_command))
+app.command("import")(import_command)
+
+
 def main() -> None:
     """Console-script entry point."""
     try:
@@ -425,3 +481,7 @@ def main() -> None:
     except BrokenPipeError:  # e.g. `gearcm config show x | head`
         sys.stderr.close()
         sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -313,6 +313,13 @@ def _pair(frame, dataset_dir: Path) -> tuple[str, Path, Path] | None:
         healthy = dataset_dir / f"{base}-healthy.mcap"
         if healthy.is_file():
             return base, healthy, cracked
+    if "label.health" in frame.columns:  # real recordings, named freely: the first of each
+        health = frame.drop_duplicates("recording_id").set_index("recording_id")["label.health"].astype(str)
+        first = {h: next((r for r, v in health.items() if v == h and (dataset_dir / f"{r}.mcap").is_file()), None)
+                 for h in ("healthy", "cracked")}
+        if first["healthy"] and first["cracked"]:
+            return (f"{first['cracked']} vs {first['healthy']}", dataset_dir / f"{first['healthy']}.mcap",
+                    dataset_dir / f"{first['cracked']}.mcap")
     return None
 
 
@@ -320,23 +327,33 @@ def _meta_float(recording, record: str, key: str) -> float:
     return float(json.loads(recording.metadata[record][key]))
 
 
+def _shaft_angle(recording) -> np.ndarray:
+    """The shaft angle [rad] per acceleration sample: the recorded channel, else (a real
+    recording without one) the nominal speed times time."""
+    if "shaft_angle" in recording.signals:
+        return np.asarray(recording.signals["shaft_angle"].samples, dtype=float)
+    signal = recording.signals["acceleration"]
+    shaft = shaft_and_teeth(recording, "the recording")[0]
+    return 2 * np.pi * shaft * np.arange(len(signal.samples)) / signal.sample_rate
+
+
 def _fig_revolution(base, healthy, cracked):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(9, 3.5))
     teeth = shaft_and_teeth(cracked, "the cracked recording")[1]
-    angle_deg = _meta_float(cracked, "gearcm.crack", "angle_deg")
-    recovery = _meta_float(cracked, "gearcm.crack", "recovery_mesh_periods")
     for rec, label, color in ((healthy, "healthy", "tab:blue"), (cracked, "cracked", "tab:red")):
-        theta = np.asarray(rec.signals["shaft_angle"].samples, dtype=float)
+        theta = _shaft_angle(rec)
         acc = np.asarray(rec.signals["acceleration"].samples, dtype=float)
         turn = np.floor((theta - theta[0]) / (2 * np.pi))
         k = 1 if np.any(turn == 1) else 0
         take = turn == k
         ax.plot(np.degrees(theta[take] - theta[0] - 2 * np.pi * k), acc[take], lw=0.8, color=color, label=label, alpha=0.85)
-    width = recovery * 360.0 / teeth
-    start = angle_deg % 360.0
-    ax.axvspan(start, min(start + width, 360.0), color="orange", alpha=0.3, label="crack window")
+    crack = cracked.metadata.get("gearcm.crack", {})
+    if "angle_deg" in crack:  # simulated: the crack window is known; real recordings: not shaded
+        width = _meta_float(cracked, "gearcm.crack", "recovery_mesh_periods") * 360.0 / teeth
+        start = _meta_float(cracked, "gearcm.crack", "angle_deg") % 360.0
+        ax.axvspan(start, min(start + width, 360.0), color="orange", alpha=0.3, label="crack window")
     ax.set_xlim(0, 360)
     ax.set_xlabel("shaft angle in the revolution [deg]")
     ax.set_ylabel(f"acceleration [{cracked.signals['acceleration'].unit}]")

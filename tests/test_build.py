@@ -217,3 +217,29 @@ def test_cli_run_prints_the_report_path_and_a_verdict_table(built, tiny):
     assert result.exit_code == 0, result.output
     assert f"report: {out / 'report' / 'report.html'}" in result.output
     assert "AUC of the best pair per protocol" in result.output and "grouped_cv" in result.output
+
+
+def test_evaluate_appends_history_and_fails_on_a_real_regression(built, tiny, tmp_path):
+    """Burying the signal in sensor noise (SNR -20 dB) must register as a regression."""
+    out, _, _ = built
+    db = tmp_path / "history.sqlite"
+    first = runner.invoke(app, ["evaluate", str(tiny), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"])
+    assert first.exit_code == 0, first.output
+    assert "history: run 1 appended" in first.output
+    again = runner.invoke(app, ["evaluate", str(tiny), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"])
+    assert again.exit_code == 0, again.output  # same metrics: no regression
+    noisy = runner.invoke(app, ["evaluate", str(tiny), "--out", str(out), "--db", str(db),
+                                "--set", "simulate.sensor.snr_db=-20.0", "--fail-on-regression", "0.05"])
+    assert noisy.exit_code == 3, noisy.output
+    assert "roc_auc" in noisy.output and "Traceback" not in noisy.output
+    history = runner.invoke(app, ["history", "--db", str(db), "--plot", str(tmp_path / "trend.png")])
+    assert history.exit_code == 0, history.output
+    assert "#1" in history.output and "#3" in history.output
+    assert (tmp_path / "trend.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    run_pipeline(tiny, out)  # leave the shared run as the file describes it
+
+
+def test_evaluate_with_a_bad_database_fails_before_running(tiny, tmp_path):
+    result = runner.invoke(app, ["evaluate", str(tiny), "--out", str(tmp_path / "r"), "--db", "mysql+nothing://x/y"])
+    assert result.exit_code == 2 and "--db" in result.output
+    assert not (tmp_path / "r").exists()
