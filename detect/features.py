@@ -98,7 +98,9 @@ def select(frame: pd.DataFrame, columns: Sequence[str]) -> np.ndarray:
     try:
         X = np.array(frame[columns].to_numpy(dtype=np.float64, na_value=np.nan), dtype=np.float64, copy=True)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"feature columns must be numeric: {error}") from None
+        bad = [c for c in columns if not pd.api.types.is_numeric_dtype(frame[c])]
+        named = f" ({', '.join(bad[:5])}{', ...' if len(bad) > 5 else ''})" if bad else ""
+        raise ValueError(f"feature columns must be numeric{named}: {error}") from None
     X = X.reshape(len(frame), len(columns))
     X[~np.isfinite(X)] = np.nan
     return X

@@ -56,6 +56,11 @@ def user_errors(command):
                 raise
             code = error.exit_code if isinstance(error, GearcmError) else DataError.exit_code
             _fail(str(error), code)
+        except OSError as error:  # a file or directory the stages did not anticipate
+            if _state["debug"]:
+                raise
+            where = error.filename if error.filename is not None else "input/output"
+            _fail(f"{where}: {error.strerror or error}", DataError.exit_code)
         except KeyboardInterrupt:
             _fail("interrupted", 130)
 
@@ -137,6 +142,9 @@ def features(
         Optional[Path], typer.Option("--config", "-c", help="Config whose [features] section to use (with a dataset).")
     ] = None,
     jobs: Annotated[Optional[int], typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")] = None,
+    keep_going: Annotated[
+        bool, typer.Option("--keep-going", help="Go on past recordings that cannot be analysed; summarise them at the end.")
+    ] = False,
 ) -> None:
     """Compute per-window features (mrDMD, wavelet, Fourier, TSA indicators, EMD) into Parquet.
 
@@ -156,7 +164,7 @@ def features(
         cfg = load_config(config)[0] if config is not None else Config()
         dataset = source
     with _progress_bar("features", console) as (bar, progress):
-        target = extract_features(dataset, cfg.features, out, jobs=jobs, progress=progress)
+        target = extract_features(dataset, cfg.features, out, jobs=jobs, progress=progress, keep_going=keep_going)
     frame, _ = read_features(target)
     elapsed = time.perf_counter() - started
     n_features = sum(1 for c in frame.columns if "." in c and c.split(".")[0] not in ("label", "param"))

@@ -23,7 +23,8 @@ from .errors import ConfigError
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: TOML's nan/inf pass gt/ge bounds (inf > 0) and then crash or hang a stage.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RunSection(_Section):
@@ -103,6 +104,14 @@ class WindSection(_Section):
     time_column: str = "time"
     torque_unit: str = "N m"
 
+    @field_validator("torque_unit")
+    @classmethod
+    def _known_torque_unit(cls, value: str) -> str:
+        from .torque_files import torque_unit_factor
+
+        torque_unit_factor(value)  # ValueError: names the unit and the accepted spellings
+        return value
+
     @model_validator(mode="after")
     def _file_source_needs_path(self) -> "WindSection":
         if self.source in ("openfast", "csv") and not self.path:
@@ -168,11 +177,13 @@ class SensorSection(_Section):
 
 class SimulateSection(_Section):
     model: Literal["gear_pair"] = "gear_pair"
-    realisations: int = Field(1, ge=1, description="turbulence seeds per scenario")
+    realisations: int = Field(1, ge=1, le=10_000, description="turbulence seeds per scenario")
     revolutions: float = Field(5.0, gt=0, description="driving-gear revolutions simulated from rest")
     transient_revolutions: float = Field(1.0, ge=0)
     record_samples: int | None = Field(None, ge=1)
-    max_step: float = Field(0.015005, gt=0, description="largest grid step, dimensionless")
+    # RK4 is stable for h * omega < 2.78; omega <= sqrt(1 + sum |k_j|) < 1.42 here, so a bound of 1
+    # keeps the fixed-step integration stable (larger steps blow up to finite garbage, ~1e200).
+    max_step: float = Field(0.015005, gt=0, le=1.0, description="largest grid step, dimensionless")
     substeps: int = Field(1, ge=1)
     gear_pair: GearPairSection | None = None
     geometry: GeometrySection = GeometrySection()

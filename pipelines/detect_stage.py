@@ -134,7 +134,10 @@ def train_model(
     model = make_detector(detector, **params)
     import pandas as pd
 
-    X = pd.DataFrame(select(frame, columns), columns=columns)
+    try:
+        X = pd.DataFrame(select(frame, columns), columns=columns)
+    except ValueError as error:
+        raise DataError(f"{features_path}: {error}") from None
     try:
         model.fit(X, y, groups=groups)
     except ValueError as error:

@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 from . import __version__
 from .config import FeaturesSection, section_hash
 from .executors import ExecutorSpec, TaskPool
-from .errors import ConfigError, DataError
+from .errors import BatchFailures, ConfigError, DataError
 from .mcap_io import DatasetFileError, atomic_output, read_recording, sha256_file
 
 FEATURES_FILE = "features.parquet"
@@ -70,16 +70,26 @@ def _check_entries(manifest_path: Path, manifest: dict) -> None:
             raise DataError(f"{manifest_path}: not a valid gearcm manifest (recordings[{i}] {problem})")
 
 
-def dataset_inputs(dataset: Path, manifest: dict, *, verify: bool = True) -> list[RecordingInput]:
-    """The recordings a manifest lists, each checked against its SHA-256."""
+def dataset_inputs(
+    dataset: Path, manifest: dict, *, verify: bool = True, failures: list[str] | None = None
+) -> list[RecordingInput]:
+    """The recordings a manifest lists, each checked against its SHA-256. A recording that
+    fails the check raises DataError, or, given a ``failures`` list, is left out and its
+    message appended there."""
     inputs = []
     for entry in manifest["recordings"]:
         path = dataset / entry["file"]
+        problem = None
         if not path.is_file():
-            raise DataError(f"{path}: listed in the manifest but missing")
-        if verify and sha256_file(path) != entry["sha256"]:
-            raise DataError(f"{path}: SHA-256 differs from the manifest (modified or corrupt)")
-        inputs.append(RecordingInput(entry["labels"]["recording_id"], str(path), dict(entry["labels"])))
+            problem = f"{path}: listed in the manifest but missing"
+        elif verify and sha256_file(path) != entry["sha256"]:
+            problem = f"{path}: SHA-256 differs from the manifest (modified or corrupt)"
+        if problem is None:
+            inputs.append(RecordingInput(entry["labels"]["recording_id"], str(path), dict(entry["labels"])))
+        elif failures is None:
+            raise DataError(problem)
+        else:
+            failures.append(problem)
     return inputs
 
 
@@ -246,6 +256,15 @@ def recording_features(
         return _recording_features(item, section, components_dir)
 
 
+def recording_features_or_failure(item: RecordingInput, section: FeaturesSection, components_dir: str | None):
+    """:func:`recording_features`, or the DataError's message when the recording cannot be
+    used (``--keep-going``: the batch goes on and the failures are summarised after it)."""
+    try:
+        return recording_features(item, section, components_dir)
+    except DataError as error:
+        return str(error)
+
+
 def _recording_features(item: RecordingInput, section: FeaturesSection, components_dir: str | None):
     from features.windows import tile_windows
 
@@ -330,8 +349,13 @@ def extract_features(
     jobs: int | None = None,
     progress: Callable[[int, int, str], None] | None = None,
     pool: TaskPool | None = None,
+    keep_going: bool = False,
 ) -> Path:
     """Compute the features of every recording of ``dataset`` into ``out/features.parquet``.
+
+    keep_going: a recording that cannot be analysed does not stop the others; the table of
+    the rest is written (its metadata lists the failures) and :class:`BatchFailures`
+    summarises them.
 
     jobs: worker processes of the default local pool; pool: another executor
     (:mod:`pipelines.executors`), which gives the same bytes."""
@@ -340,8 +364,9 @@ def extract_features(
 
     dataset, out = Path(dataset), Path(out)
     manifest, manifest_sha = read_manifest(dataset)
-    inputs = dataset_inputs(dataset, manifest)
-    if not inputs:
+    unusable: list[str] | None = [] if keep_going else None
+    inputs = dataset_inputs(dataset, manifest, failures=unusable)
+    if not inputs and not unusable:
         raise DataError(f"{dataset}: the manifest lists no recordings")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory; expected a directory for {FEATURES_FILE}")
@@ -355,12 +380,17 @@ def extract_features(
         Path(components_dir).mkdir(exist_ok=True)
     pool = pool or TaskPool(ExecutorSpec(workers=jobs))
     batches = pool.run(
-        recording_features,
+        recording_features_or_failure if keep_going else recording_features,
         [(item, section, components_dir) for item in inputs],
         names=[item.recording_id for item in inputs],
         progress=progress,
     )
-    rows = [row for batch in batches for row in batch]
+    failures = sorted((unusable or []) + [b for b in batches if isinstance(b, str)])
+    total = len(manifest["recordings"])
+    rows = [row for batch in batches if not isinstance(batch, str) for row in batch]
+    if not rows:
+        raise BatchFailures(dataset, [(None, f) for f in failures], total, "no features table written",
+                            action="could not be analysed")
     frame = _table(rows)
     table = pa.Table.from_pandas(frame, preserve_index=False)
     features_config = section.model_dump(mode="json")
@@ -370,11 +400,16 @@ def extract_features(
         "gearcm.dataset_config_hash": str(manifest.get("dataset", {}).get("config_hash", "")),
         "gearcm.features_config_hash": section_hash(features_config),
         "gearcm.features_config": json.dumps(features_config, sort_keys=True),
+        **({"gearcm.failed_recordings": json.dumps(failures)} if failures else {}),
     }
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **provenance})
     target = out / FEATURES_FILE
     with atomic_output(target) as fh:
         pq.write_table(table, fh)
+    if failures:
+        raise BatchFailures(dataset, [(None, f) for f in failures], total,
+                            f"the table of the other {total - len(failures)} was written to {target}",
+                            action="could not be analysed")
     return target
 
 

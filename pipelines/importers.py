@@ -56,7 +56,7 @@ import numpy as np
 import typer
 
 from . import __version__
-from .errors import ConfigError, DataError
+from .errors import BatchFailures, ConfigError, DataError
 from .mcap_io import (
     DatasetFileError,
     Recording,
@@ -209,18 +209,15 @@ class IndexRow:
         return self.shaft_speed_rpm / 60.0
 
 
-class ImportFailures(DataError):
+class ImportFailures(BatchFailures):
     """Rows that failed under ``keep_going``: ``failures`` is a list of (index line,
     message); ``manifest`` is the manifest of the rows that were imported (None when none
     were, and no manifest was written)."""
 
     def __init__(self, index: Path, failures: list[tuple[int, str]], total: int, manifest: dict | None):
-        self.failures = failures
         self.manifest = manifest
-        done = total - len(failures)
-        head = f"{index}: {len(failures)} of {total} recordings failed to import"
-        head += f" ({done} imported, listed in the manifest)" if manifest else " (nothing imported)"
-        super().__init__(head + ":\n" + "\n".join(f"  - {message}" for _line, message in failures))
+        note = f"{total - len(failures)} imported, listed in the manifest" if manifest else "nothing imported"
+        super().__init__(index, failures, total, note, action="failed to import")
 
 
 # --------------------------------------------------------------------------- shared checks

@@ -386,7 +386,8 @@ def _atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
     The temporary file lives in the destination directory (so ``os.replace``
     is atomic), is fsync'ed before the rename, and the directory is fsync'ed
     after it.  On any exception the temporary file is removed and ``path`` is
-    left untouched.
+    left untouched.  A destination that cannot be created (no such directory,
+    permissions) raises :class:`DatasetFileError` naming ``path``.
     """
     dest = Path(path)
     directory = dest.parent if str(dest.parent) else Path(".")
@@ -397,6 +398,9 @@ def _atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
             break
         except FileExistsError:
             continue
+        except OSError as exc:  # no such directory, not a directory, read-only, permissions
+            reason = exc.strerror or type(exc).__name__
+            raise DatasetFileError(dest, f"cannot write the file: {reason} (in directory {directory})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh
@@ -599,6 +603,45 @@ def _open_checked(path: PathLike) -> IO[bytes]:
     return fh
 
 
+class _BoundedReader:
+    """A read-only view of an open file whose reads never ask for more than the file holds.
+
+    A corrupt record length (e.g. a chunk claiming 2**60 bytes) then gives a short read,
+    which the mcap reader reports as a truncated record, instead of an attempt to allocate
+    that much memory.
+    """
+
+    def __init__(self, fh: IO[bytes]):
+        self._fh = fh
+        self._size = os.fstat(fh.fileno()).st_size
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        return self._fh.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def read(self, size: int | None = -1) -> bytes:
+        left = max(0, self._size - self._fh.tell())
+        if size is None or size < 0 or size > left:
+            size = left
+        return self._fh.read(size)
+
+    def readinto(self, buffer) -> int:
+        data = self.read(len(buffer))
+        buffer[: len(data)] = data
+        return len(data)
+
+    def __getattr__(self, name: str):  # anything else (fileno, closed, ...) is the file's
+        return getattr(self._fh, name)
+
+
 @contextmanager
 def _wrap_errors(path: PathLike, what: str) -> Iterator[None]:
     try:
@@ -606,7 +649,11 @@ def _wrap_errors(path: PathLike, what: str) -> Iterator[None]:
     except DatasetFileError:
         raise
     except MemoryError:
-        raise
+        raise DatasetFileError(
+            path,
+            f"not enough memory while {what}: a corrupt length field, or a recording too large "
+            "for this machine",
+        ) from None
     except Exception as exc:  # mcap, struct, zstandard, zlib, unicode, ... errors
         raise DatasetFileError(
             path, f"corrupt MCAP file while {what}: {type(exc).__name__}: {exc}"
@@ -718,7 +765,7 @@ def read_recording(path: PathLike, signals: list[str] | None = None) -> Recordin
         raise TypeError("signals must be a list of names, not a str")
     with _open_checked(p) as fh:
         with _wrap_errors(p, "reading the summary"):
-            reader = make_reader(fh, validate_crcs=True)
+            reader = make_reader(_BoundedReader(fh), validate_crcs=True)
             summary = reader.get_summary()
         channels, _ = _gearcm_channels(p, summary)
 
@@ -810,7 +857,7 @@ def describe_recording(path: PathLike) -> RecordingSummary:
     p = os.fspath(path)
     with _open_checked(p) as fh:
         with _wrap_errors(p, "reading the summary"):
-            reader = make_reader(fh, validate_crcs=True)
+            reader = make_reader(_BoundedReader(fh), validate_crcs=True)
             header = reader.get_header()
             summary = reader.get_summary()
         channels, others = _gearcm_channels(p, summary)

@@ -194,7 +194,7 @@ def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarr
         "grid_samples": str(grid.n_samples),
         "substeps": str(grid.substeps),
         "decimation": str(decimation),
-        "sample_rate": repr(record.sample_rate),
+        "sample_rate": repr(float(record.sample_rate)),
         "contact_switches": str(record.contact_switches),
         "timing": sim.wind.timing if job.wind == "turbulent" else "steady",
     }
@@ -293,6 +293,8 @@ def simulate_dataset(
     jobs: worker processes of the default local pool; pool: another executor
     (:mod:`pipelines.executors`), which gives the same bytes."""
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory; expected a directory for the dataset")
     digest = config_hash(config)
     _check_output_dir(out, digest, force)
     out.mkdir(parents=True, exist_ok=True)

@@ -63,7 +63,10 @@ def _read_lines(path: Path) -> list[str]:
         raise TorqueFileError(f"{path}: file not found")
     if not path.is_file():
         raise TorqueFileError(f"{path}: not a regular file")
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise TorqueFileError(f"{path}: cannot read the file ({error.strerror})") from None
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -225,14 +228,16 @@ def read_torque_csv(
 
     Raises
     ------
-    ValueError
-        If ``torque_unit`` is not a supported unit.
     TorqueFileError
-        Missing file, no header, column not found (lists the available ones), a short row or
+        ``torque_unit`` is not a supported unit (the message names the file); missing file,
+        no header, column not found (lists the available ones), a short row or
         a non-numeric value (with its line number), non-increasing time, fewer than 2 rows.
     """
-    factor = torque_unit_factor(torque_unit)
     path = Path(path)
+    try:
+        factor = torque_unit_factor(torque_unit)
+    except ValueError as error:
+        raise TorqueFileError(f"{path}: torque_unit: {error}") from None
     lines = _read_lines(path)
     header_index = next(
         (i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")),
