@@ -18,7 +18,9 @@ emd       ``emd.*``
 ========  ============================================
 
 :func:`resolve_feature_set` also accepts "all" (every feature column), a "+"-joined union
-such as "wavelet+tsa", or an explicit list of columns.
+such as "wavelet+tsa", a set narrowed to some per-level features, ``"<set>:<feature>,..."``
+(e.g. "mrdmd:sideband_amplitude,damage_index": the ``mrdmd.<level>.sideband_amplitude``
+and ``mrdmd.<level>.damage_index`` columns of every level), or an explicit list of columns.
 
 NaN policy: :func:`select` returns the values as float64 with NaN kept and +-inf turned
 into NaN; it never imputes. Imputation is part of every detector (:mod:`detect.detectors`):
@@ -69,13 +71,17 @@ def resolve_feature_set(frame: pd.DataFrame, feature_set: str | Sequence[str]) -
         sets = feature_sets(frame)
         columns: list[str] = []
         for part in feature_set.split("+"):
-            part = part.strip()
-            if part == "all":
-                columns += feature_columns(frame)
-            elif part in sets:
-                columns += sets[part]
+            name, _, narrowed = (x.strip() for x in part.partition(":"))
+            if name == "all":
+                chosen = feature_columns(frame)
+            elif name in sets:
+                chosen = sets[name]
             else:
-                raise ValueError(f"unknown feature set {part!r}; expected one of {sorted(sets) + ['all']}")
+                raise ValueError(f"unknown feature set {name!r}; expected one of {sorted(sets) + ['all']}")
+            if narrowed:
+                keep = {f.strip() for f in narrowed.split(",") if f.strip()}
+                chosen = [c for c in chosen if c.rsplit(".", 1)[-1] in keep]
+            columns += chosen
         return list(dict.fromkeys(columns))
     columns = list(feature_set)
     missing = [c for c in columns if c not in frame.columns]

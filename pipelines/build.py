@@ -121,12 +121,19 @@ def _short(value: Any) -> str:
 
 
 def changed_fields(before: dict, after: dict) -> list[str]:
-    """``a.b: old -> new`` for every leaf that differs between two section mappings."""
+    """``a.b: old -> new`` for every leaf that differs between two section mappings; for
+    lists of names, the items added (+) and removed (-)."""
     old, new = _flatten(before), _flatten(after)
     lines = []
     for key in sorted(set(old) | set(new)):
-        if old.get(key, "<unset>") != new.get(key, "<unset>"):
-            lines.append(f"{key}: {_short(old.get(key, '<unset>'))} -> {_short(new.get(key, '<unset>'))}")
+        a, b = old.get(key, "<unset>"), new.get(key, "<unset>")
+        if a == b:
+            continue
+        if isinstance(a, list) and isinstance(b, list) and all(isinstance(x, str) for x in a + b) and set(a) != set(b):
+            delta = [f"+{x}" for x in b if x not in a] + [f"-{x}" for x in a if x not in b]
+            lines.append(f"{key}: {' '.join(delta)}")
+        else:
+            lines.append(f"{key}: {_short(a)} -> {_short(b)}")
     return lines
 
 

@@ -361,8 +361,14 @@ class DetectSection(_Section):
             raise ValueError("give at least one feature set")
         for item in value:
             for part in item.split("+"):
-                if part.strip() not in (*METHOD_PREFIXES, "all"):
-                    raise ValueError(f"unknown feature set {part!r}; expected {sorted(METHOD_PREFIXES) + ['all']} or a '+' union")
+                name, _, narrowed = part.partition(":")
+                if name.strip() not in (*METHOD_PREFIXES, "all"):
+                    raise ValueError(
+                        f"unknown feature set {name.strip()!r}; expected {sorted(METHOD_PREFIXES) + ['all']}, a '+' "
+                        "union, or 'set:feature,...' (e.g. 'mrdmd:sideband_amplitude')"
+                    )
+                if ":" in part and not narrowed.strip(" ,"):
+                    raise ValueError(f"feature set {part!r}: name at least one feature after ':'")
         return value
 
     @field_validator("protocols")

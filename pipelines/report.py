@@ -75,6 +75,15 @@ CLASSICAL_SETS = ("fourier", "tsa")
 DECOMPOSITION_SETS = ("mrdmd", "wavelet")
 
 
+def set_family(feature_set: str) -> str:
+    """The method a feature set is built from: "mrdmd:sideband_amplitude" -> "mrdmd"."""
+    return str(feature_set).split(":", 1)[0].strip()
+
+
+def _in_family(table, families) -> "object":
+    return table["feature_set"].map(set_family).isin(families)
+
+
 # --------------------------------------------------------------------------- JSON
 
 
@@ -176,8 +185,8 @@ def summarise(result) -> dict[str, Any]:
             }
         summary["best"]["n_tied"] = int((candidates["value"].astype(float) >= float(best["auc"]) - 0.005).sum())
     summary["baseline"] = _best(reference[reference["detector"] == "threshold"])
-    summary["classical"] = _best(reference[reference["feature_set"].isin(CLASSICAL_SETS)])
-    summary["decomposition"] = _best(reference[reference["feature_set"].isin(DECOMPOSITION_SETS)])
+    summary["classical"] = _best(reference[_in_family(reference, CLASSICAL_SETS)])
+    summary["decomposition"] = _best(reference[_in_family(reference, DECOMPOSITION_SETS)])
     return summary
 
 
@@ -231,7 +240,7 @@ def verdict_paragraph(result, summary: dict | None = None) -> str:
     cmp = []
     if baseline is not None:
         cmp.append(f"the single-feature threshold baseline reaches {_ci(baseline)} on {baseline['feature_set']}")
-    other, kind = (classical, "classical") if best["feature_set"] not in CLASSICAL_SETS else (summary["decomposition"], "decomposition")
+    other, kind = (classical, "classical") if set_family(best["feature_set"]) not in CLASSICAL_SETS else (summary["decomposition"], "decomposition")
     names = CLASSICAL_SETS if kind == "classical" else DECOMPOSITION_SETS
     if other is not None:
         cmp.append(f"the best {kind} ({'/'.join(names)}) features reach {_ci(other)} "

@@ -243,3 +243,12 @@ def test_evaluate_with_a_bad_database_fails_before_running(tiny, tmp_path):
     result = runner.invoke(app, ["evaluate", str(tiny), "--out", str(tmp_path / "r"), "--db", "mysql+nothing://x/y"])
     assert result.exit_code == 2 and "--db" in result.output
     assert not (tmp_path / "r").exists()
+
+
+def test_changed_fields_names_leaves_and_list_items():
+    from pipelines.build import changed_fields
+
+    before = {"detect": {"n_boot": 10, "feature_sets": ["mrdmd", "wavelet"], "seed": 0}}
+    after = {"detect": {"n_boot": 20, "feature_sets": ["mrdmd", "fourier"], "seed": 0}}
+    assert changed_fields(before, after) == ["detect.feature_sets: +fourier -wavelet", "detect.n_boot: 10 -> 20"]
+    assert changed_fields(before, before) == []

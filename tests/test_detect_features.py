@@ -137,3 +137,17 @@ def test_check_no_leakage():
     check_no_leakage(np.array(["a", "b"]), np.array(["c"]))
     with pytest.raises(ValueError, match="both sides"):
         check_no_leakage(np.array(["a", "b", "b"]), np.array(["b", "c"]))
+
+
+def test_a_set_narrowed_to_level_features_keeps_only_those_columns():
+    import pandas as pd
+
+    from detect.features import resolve_feature_set
+
+    frame = pd.DataFrame(columns=["recording_id", "mrdmd.1.energy", "mrdmd.1.sideband_amplitude",
+                                  "mrdmd.residual.sideband_amplitude", "mrdmd.2.damage_index",
+                                  "wavelet.1.sideband_amplitude"])
+    assert resolve_feature_set(frame, "mrdmd:sideband_amplitude,damage_index") == [
+        "mrdmd.1.sideband_amplitude", "mrdmd.residual.sideband_amplitude", "mrdmd.2.damage_index"]
+    assert resolve_feature_set(frame, "mrdmd:energy+wavelet:sideband_amplitude") == [
+        "mrdmd.1.energy", "wavelet.1.sideband_amplitude"]
