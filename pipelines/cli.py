@@ -478,6 +478,31 @@ def evaluate(
                                     markup=False, highlight=False)
 
 
+@app.command()
+@user_errors
+def dynamics(
+    config: Annotated[Path, typer.Argument(help="An impact-model config (TOML), e.g. configs/impact-paper.toml.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Directory for the figures and dynamics.json.")],
+) -> None:
+    """Nonlinear dynamics of the impact-meshing train: regimes, Lyapunov exponents, sweeps, figures.
+
+    Writes PNG figures and dynamics.json: time histories with the impacts marked, phase
+    portraits, Poincare sections, spectra, a waterfall and a bifurcation diagram over speed.
+    """
+    from .config import load_config
+    from .dynamics_stage import SUMMARY, run_dynamics
+
+    cfg, _ = load_config(config)
+    started = time.perf_counter()
+    with _progress_bar("dynamics", _stderr_console()) as (_, progress):
+        summary = run_dynamics(cfg, out, progress=progress)
+    for row in summary["regimes"]:
+        lam = row["lyapunov_per_mesh_period"]
+        typer.echo(f"{row['speed_rpm']:>8.0f} r/min  {row['regime']:<15} "
+                   f"lambda T_mesh = {lam if lam is None else f'{lam:+.4f}'}  impacts {row['total_impacts']}")
+    typer.echo(f"wrote {out / SUMMARY} and {len(summary['figures'])} figures ({time.perf_counter() - started:.1f} s)")
+
+
 app.command("history")(user_errors(history_command))
 app.command("import")(import_command)
 

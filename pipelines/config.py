@@ -175,8 +175,92 @@ class SensorSection(_Section):
         return [self.snr_db]
 
 
+class ImpactSection(_Section):
+    """``[simulate.impact]``: physical parameters (SI) and loads of the four-inertia
+    impact-meshing train of seed 001 (docs/impact.md); see simulate.impact."""
+
+    inertia_drive: float = Field(gt=0, description="kg m^2")
+    inertia_gear1: float = Field(gt=0, description="kg m^2")
+    inertia_gear2: float = Field(gt=0, description="kg m^2")
+    inertia_load: float = Field(gt=0, description="kg m^2")
+    base_radius_gear1: float = Field(gt=0, description="m")
+    base_radius_gear2: float = Field(gt=0, description="m")
+    teeth_gear1: int = Field(ge=1)
+    teeth_gear2: int = Field(ge=1)
+    mesh_stiffness_mean: float = Field(gt=0, description="k0, N/m")
+    mesh_stiffness_amplitude: float = Field(ge=0, description="kw, N/m")
+    mesh_stiffness_phase: float = 0.0
+    shaft_stiffness_drive: float = Field(gt=0, description="N m/rad")
+    shaft_stiffness_load: float = Field(gt=0, description="N m/rad")
+    damping_ratio_mesh: float = Field(ge=0)
+    damping_ratio_drive_shaft: float = Field(ge=0)
+    damping_ratio_load_shaft: float = Field(ge=0)
+    backlash: float = Field(ge=0, description="total 2b, m")
+    restitution: float = Field(0.56, ge=0, le=1)
+    chatter_tolerance: float = Field(1e-3, gt=0, lt=1)
+    shaft_speed_rpm: float = Field(gt=0)
+    drive_torque: float = 400.0
+    load_torque: float = 400.0
+    drive_fluctuation: float = 0.0
+    load_fluctuation: float = 0.0
+    fluctuation_order: float = Field(1.0, gt=0, description="fluctuation frequency / shaft frequency")
+    fluctuation_phase: float = 0.0
+
+    @model_validator(mode="after")
+    def _stiffness_positive(self) -> "ImpactSection":
+        if self.mesh_stiffness_amplitude >= self.mesh_stiffness_mean:
+            raise ValueError("mesh_stiffness_amplitude must be below mesh_stiffness_mean (k(t) > 0)")
+        return self
+
+    def train(self, **overrides) -> ImpactTrain:
+        from simulate.impact import ImpactTrain
+
+        return ImpactTrain(**{**self.model_dump(), **overrides})
+
+
+class LoadStudySection(_Section):
+    speed_rpm: float = Field(7200.0, gt=0)
+    drive_torques: list[float] = [400.0, 500.0, 600.0]
+    drive_fluctuations: list[float] = [4.0, 40.0, 100.0]
+    load_fluctuation: float = 4.0
+
+
+class DynamicsSection(_Section):
+    """``[dynamics]`` (``gearcm dynamics``): the speed study: speeds of interest, sweep, run lengths and analysis settings."""
+
+    speeds_rpm: list[float] = [1000.0, 17550.0, 19000.0]
+    sweep_min_rpm: float = Field(5000.0, gt=0)
+    sweep_max_rpm: float = Field(40000.0, gt=0)
+    sweep_count: int = Field(200, ge=2)
+    transient_mesh_periods: int = Field(10000, ge=0)
+    kept_mesh_periods: int = Field(400, ge=8)
+    lyapunov_mesh_periods: int = Field(400, ge=10)
+    lyapunov_separation: float = Field(1e-5, gt=0, lt=1)
+    spectrum_mesh_periods: int = Field(256, ge=8)
+    startup_mesh_periods: int = Field(300, ge=1)
+    max_period: int = Field(32, ge=1)
+    period_tolerance: float = Field(1e-4, gt=0)
+    chaos_threshold: float = Field(0.01, gt=0)
+    min_samples_per_mesh: int = Field(32, ge=4)
+    steps_per_natural_period: int = Field(32, ge=8)
+    waterfall_count: int = Field(36, ge=2)
+    restitution: float | None = Field(None, ge=0, le=1, description="overrides simulate.impact.restitution")
+    load_study: LoadStudySection | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "DynamicsSection":
+        if self.sweep_max_rpm <= self.sweep_min_rpm:
+            raise ValueError("sweep_max_rpm must exceed sweep_min_rpm")
+        if not self.speeds_rpm:
+            raise ValueError("speeds_rpm: give at least one speed")
+        for s in self.speeds_rpm:
+            if not (math.isfinite(s) and s > 0):
+                raise ValueError(f"speeds_rpm: each speed must be > 0 r/min, got {s}")
+        return self
+
+
 class SimulateSection(_Section):
-    model: Literal["gear_pair"] = "gear_pair"
+    model: Literal["gear_pair", "impact"] = "gear_pair"
     realisations: int = Field(1, ge=1, le=10_000, description="turbulence seeds per scenario")
     revolutions: float = Field(5.0, gt=0, description="driving-gear revolutions simulated from rest")
     transient_revolutions: float = Field(1.0, ge=0)
@@ -192,9 +276,14 @@ class SimulateSection(_Section):
     wind: WindSection = WindSection()
     scenarios: ScenarioGridSection = ScenarioGridSection()
     sensor: SensorSection = SensorSection()
+    impact: ImpactSection | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "SimulateSection":
+        if self.model == "impact" and self.impact is None:
+            raise ValueError("model = 'impact' needs a [simulate.impact] table (see configs/impact-paper.toml)")
+        if self.model != "impact" and self.impact is not None:
+            raise ValueError("[simulate.impact] is only read with model = 'impact'")
         if self.gear_pair is not None and self.physical is not None:
             raise ValueError("give either [simulate.gear_pair] (dimensionless) or [simulate.physical], not both")
         if self.transient_revolutions >= self.revolutions:
@@ -389,6 +478,16 @@ class Config(_Section):
     simulate: SimulateSection = SimulateSection()
     features: FeaturesSection = FeaturesSection()
     detect: DetectSection = DetectSection()
+    dynamics: DynamicsSection = DynamicsSection()
+
+    def impact_train(self, **overrides):
+        """The impact-meshing train of ``[simulate.impact]`` (with ``[dynamics]``'s
+        restitution, when set), as a simulate.impact.ImpactTrain."""
+        if self.simulate.impact is None:
+            raise ConfigError("simulate.impact: this config has no [simulate.impact] table (model = 'impact')")
+        if self.dynamics.restitution is not None:
+            overrides.setdefault("restitution", self.dynamics.restitution)
+        return self.simulate.impact.train(**overrides)
 
 
 def _format_validation_error(source: str, error: ValidationError) -> str:
@@ -406,14 +505,19 @@ def parse_config(data: dict, source: str = "config") -> Config:
     """Validate a config mapping; errors name the source and the dotted field."""
     try:
         config = Config.model_validate(data)
-        config.simulate.base_physical()  # cross-field physics checks (e.g. sum |k_j| < 1)
-        if config.simulate.crack.tooth is not None:
+        # cross-field physics checks of the model's simulator (e.g. sum |k_j| < 1)
+        if config.simulate.model == "impact":
+            teeth = config.impact_train().teeth_gear1
+        else:
             teeth = config.simulate.base_physical().teeth_driving
+        if config.simulate.crack.tooth is not None:
             config.simulate.tooth_crack(10.0).start_angle_deg(teeth)
     except ValidationError as error:
         raise ConfigError(_format_validation_error(source, error)) from None
     except ValueError as error:
-        raise ConfigError(f"{source}: simulate: {error}") from None
+        simulate = data.get("simulate") if isinstance(data, dict) else None
+        where = "simulate.impact" if isinstance(simulate, dict) and simulate.get("model") == "impact" else "simulate"
+        raise ConfigError(f"{source}: {where}: {error}") from None
     return config
 
 

@@ -27,6 +27,8 @@ from simulate import (
     wind_force,
 )
 
+from simulate.impact import ImpactTrain, impact_sensor_record
+
 from . import __version__
 from .config import Config, SimulateSection, config_hash, resolved
 from .executors import ExecutorSpec, TaskPool
@@ -52,7 +54,7 @@ class RecordingJob:
     wind: str
     realisation: int
     health: str
-    physical: GearPairPhysical
+    physical: GearPairPhysical | ImpactTrain
     crack: ToothCrack | None
     wind_seed: int
     noise_seed: int
@@ -62,7 +64,7 @@ class RecordingJob:
         return {
             "recording_id": self.recording_id,
             "scenario": self.scenario,
-            "model": "gear_pair",
+            "model": "impact" if isinstance(self.physical, ImpactTrain) else "gear_pair",
             "health": self.health,
             "cracked": str(self.health == "cracked").lower(),
             "severity_percent": repr(self.severity_percent if self.health == "cracked" else 0.0),
@@ -84,21 +86,34 @@ def _number_tag(severity: float) -> str:
     return f"{severity:g}".replace(".", "p")
 
 
-def plan_recordings(config: Config) -> list[RecordingJob]:
-    """The recordings of a run, in a stable order: settings x severities x wind x realisations."""
+def _model_settings(config: Config) -> list[tuple[str, GearPairPhysical | ImpactTrain]]:
+    """The internal-excitation settings of the scenario grid, each as the model it gives.
+
+    Gear pair: Table 4's STE amplitudes, one setting each. Impact train: its own mesh
+    stiffness variation is the internal excitation, so there is one setting, "impact"
+    (``scenarios.internal_settings`` is a gear-pair table)."""
     sim = config.simulate
+    if sim.model == "impact":
+        return [("impact", config.impact_train())]
     base = sim.base_physical()
-    seed = config.run.seed
-    jobs = []
+    settings = []
     for setting, ste in sim.scenarios.internal_settings.items():
         ste_amplitudes = tuple(e * base.length_scale_m for e in ste)
         phases = tuple(base.ste_phases[: len(ste)]) + (0.0,) * max(0, len(ste) - len(base.ste_phases))
         try:
-            physical = GearPairPhysical(
-                **{**asdict(base), "ste_amplitudes": ste_amplitudes, "ste_phases": phases}
-            )
+            physical = GearPairPhysical(**{**asdict(base), "ste_amplitudes": ste_amplitudes, "ste_phases": phases})
         except ValueError as error:
             raise ConfigError(f"simulate.scenarios.internal_settings.{setting}: {error}") from None
+        settings.append((setting, physical))
+    return settings
+
+
+def plan_recordings(config: Config) -> list[RecordingJob]:
+    """The recordings of a run, in a stable order: settings x severities x wind x realisations."""
+    sim = config.simulate
+    seed = config.run.seed
+    jobs = []
+    for setting, physical in _model_settings(config):
         snrs = sim.sensor.snr_levels
         for severity, wind, snr in itertools.product(sim.scenarios.severities_percent, sim.scenarios.wind, snrs):
             # An SNR axis adds noise variants of one physical run: same wind, own noise.
@@ -150,6 +165,8 @@ def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarr
 
     ``torque`` is the realisation's (time s, torque N m) series for turbulent wind.
     """
+    if isinstance(job.physical, ImpactTrain):
+        return _simulate_impact_job(job, sim, torque)
     grid, decimation = sensor_grid(
         job.physical,
         sim.revolutions,
@@ -201,14 +218,56 @@ def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarr
     return record, facts
 
 
-def _strings(mapping: dict) -> dict[str, str]:
-    return {k: v if isinstance(v, str) else json.dumps(v) for k, v in mapping.items()}
+def _simulate_impact_job(job: RecordingJob, sim: SimulateSection, torque):
+    """The impact train's recording (SI throughout: its turbulent torque adds the series'
+    relative fluctuation to the drive torque F1, see simulate.impact.impact_sensor_record)."""
+    time_s, torque_nm = torque if job.wind == "turbulent" else (None, None)
+    try:
+        record = impact_sensor_record(
+            job.physical,
+            revolutions=sim.revolutions,
+            transient_revolutions=sim.transient_revolutions,
+            sample_rate=sim.sensor.sample_rate,
+            substeps=sim.substeps,
+            crack=job.crack,
+            torque_time=time_s,
+            torque=torque_nm,
+            timing=sim.wind.timing,
+            start_time=sim.wind.start_time,
+            record_samples=sim.record_samples,
+            outputs=tuple(sim.sensor.outputs),
+            tacho_pulses_per_revolution=sim.sensor.tacho_pulses_per_revolution,
+            snr_db=job.snr_db,
+            noise_rng=np.random.default_rng(job.noise_seed),
+            label=job.recording_id,
+        )
+    except SimulationDiverged as error:
+        raise DataError(str(error)) from None
+    except ValueError as error:
+        raise ConfigError(f"simulate: {error}") from None
+    facts = {
+        "sample_rate": repr(float(record.sample_rate)),
+        "impact_events": str(record.contact_switches),
+        "timing": sim.wind.timing if job.wind == "turbulent" else "steady",
+    }
+    return record, facts
 
 
-def recording_metadata(job: RecordingJob, sim: SimulateSection, facts: dict, digest: str) -> dict:
-    """The MCAP metadata records of one recording."""
-    physical = job.physical
-    groups = physical.to_groups()
+def _parameter_records(physical: GearPairPhysical | ImpactTrain) -> dict[str, dict[str, str]]:
+    """Both models' parameters, under the keys every stage reads (the features stage takes
+    ``derived.shaft_frequency_hz`` and ``physical.teeth_driving``)."""
+    if isinstance(physical, ImpactTrain):
+        frequencies = physical.natural_frequencies() / (2 * np.pi)
+        return {
+            "gearcm.parameters.physical": _strings({**asdict(physical), "teeth_driving": physical.teeth_gear1}),
+            "gearcm.parameters.dimensionless": _strings(physical.groups()),
+            "gearcm.parameters.derived": _strings({
+                "line_of_action_masses_kg": list(physical.masses),
+                "natural_frequencies_hz": [float(f) for f in frequencies],
+                "shaft_frequency_hz": physical.shaft_frequency,
+                "mesh_frequency_hz": physical.mesh_frequency,
+            }),
+        }
     derived = {
         "equivalent_mass": physical.equivalent_mass,
         "natural_frequency_rad_s": physical.natural_frequency,
@@ -220,10 +279,21 @@ def recording_metadata(job: RecordingJob, sim: SimulateSection, facts: dict, dig
         "damping_coefficient_n_s_m": physical.damping_coefficient,
     }
     return {
-        "gearcm.labels": job.labels(),
         "gearcm.parameters.physical": _strings(asdict(physical)),
-        "gearcm.parameters.dimensionless": _strings(asdict(groups)),
+        "gearcm.parameters.dimensionless": _strings(asdict(physical.to_groups())),
         "gearcm.parameters.derived": _strings(derived),
+    }
+
+
+def _strings(mapping: dict) -> dict[str, str]:
+    return {k: v if isinstance(v, str) else json.dumps(v) for k, v in mapping.items()}
+
+
+def recording_metadata(job: RecordingJob, sim: SimulateSection, facts: dict, digest: str) -> dict:
+    """The MCAP metadata records of one recording."""
+    return {
+        "gearcm.labels": job.labels(),
+        **_parameter_records(job.physical),
         "gearcm.crack": _strings(asdict(job.crack)) if job.crack else {"severity": "0.0"},
         "gearcm.simulation": facts,
         "gearcm.provenance": {

@@ -61,6 +61,40 @@ def wind_force(
     the torque enters in kN m (FAST's unit), scaled by ``torque_scale`` = N.
     Returns shape (n_samples,).
     """
+    span = grid.step * grid.n_samples if duration is None else duration
+    fluctuation = torque_fluctuation(
+        torque_time,
+        torque,
+        grid.times,
+        timing=timing,
+        span=span,
+        start_time=start_time,
+        time_scale=physical.natural_frequency,
+        unit=FAST_TORQUE_UNIT,
+    )
+    force_n = torque_scale * fluctuation / physical.base_radius_driving
+    return force_n / physical.force_scale
+
+
+def torque_fluctuation(
+    torque_time: np.ndarray,
+    torque: np.ndarray,
+    times: np.ndarray,
+    *,
+    timing: str,
+    span: float,
+    start_time: float = 0.0,
+    time_scale: float = 1.0,
+    unit: float = 1.0,
+) -> np.ndarray:
+    """The mean-removed torque (T - mean T) / ``unit`` of a series, read at ``times``.
+
+    ``timing`` "workflow" stretches the whole series linearly over [0, ``span``] (in the
+    units of ``times``), as the published workflow does; "physical" reads it at the
+    physical time times / ``time_scale`` + ``start_time`` (s), which must lie inside the
+    series (``time_scale`` is w_n for dimensionless times, 1 for times in seconds).
+    ``torque_time`` (s) and ``torque`` have shape (m,); returns shape times.shape.
+    """
     torque_time = np.asarray(torque_time, dtype=np.float64)
     torque = np.asarray(torque, dtype=np.float64)
     if torque_time.shape != torque.shape or torque.ndim != 1 or torque.size < 2:
@@ -69,14 +103,13 @@ def wind_force(
         raise ValueError("torque series: values must be finite")
     if np.any(np.diff(torque_time) <= 0):
         raise ValueError("torque series: time must increase strictly")
-    fluctuation = (torque - torque.mean()) / FAST_TORQUE_UNIT
+    fluctuation = (torque - torque.mean()) / unit
     if timing == "workflow":
-        span = grid.step * grid.n_samples if duration is None else duration
         series_time = np.linspace(0.0, span, torque.size)
-        query = grid.times
+        query = times
     elif timing == "physical":
         series_time = torque_time
-        query = grid.times / physical.natural_frequency + start_time
+        query = times / time_scale + start_time
         if query[0] < series_time[0] or query[-1] > series_time[-1]:
             raise ValueError(
                 f"torque series covers {series_time[0]:g}..{series_time[-1]:g} s but the run needs "
@@ -84,8 +117,14 @@ def wind_force(
             )
     else:
         raise ValueError(f"timing must be 'workflow' or 'physical', got {timing!r}")
-    force_n = torque_scale * np.interp(query, series_time, fluctuation) / physical.base_radius_driving
-    return force_n / physical.force_scale
+    return np.interp(query, series_time, fluctuation)
+
+
+def decimated_grid(duration: float, sensor_step: float, max_step: float, substeps: int = 1) -> tuple[TimeGrid, int]:
+    """A grid over ``duration`` whose step is ``sensor_step`` / q, q the smallest integer that
+    brings it under ``max_step``; every q-th grid sample is a sensor sample. Any time unit."""
+    decimation = max(1, math.ceil(sensor_step / max_step - 1e-9))
+    return TimeGrid.spanning(duration, sensor_step / decimation, substeps), decimation
 
 
 def sensor_grid(
@@ -106,9 +145,7 @@ def sensor_grid(
     duration = duration_revolutions * groups.revolution_period()
     if sample_rate is None:
         return TimeGrid.spanning(duration, max_step, substeps), 1
-    sensor_step = physical.natural_frequency / sample_rate
-    decimation = max(1, math.ceil(sensor_step / max_step - 1e-9))
-    return TimeGrid.spanning(duration, sensor_step / decimation, substeps), decimation
+    return decimated_grid(duration, physical.natural_frequency / sample_rate, max_step, substeps)
 
 
 @dataclass(frozen=True)
@@ -135,6 +172,49 @@ def _decimate(signal: np.ndarray, factor: int) -> np.ndarray:
     if factor == 1:
         return signal
     return resample_poly(signal, 1, factor)
+
+
+def decimate(signal: np.ndarray, factor: int) -> np.ndarray:
+    """Public name of the anti-aliased decimation of measured channels."""
+    return _decimate(signal, factor)
+
+
+def kept_sensor_window(
+    n_grid: int, grid_step: float, transient_time: float, decimation: int, record_samples: int | None
+) -> tuple[int, int]:
+    """First kept sensor sample and the number kept after a start-up transient.
+
+    The kept record starts at the grid sample nearest to ``transient_time`` (1-based sample
+    round(t / step), as the workflow's ``spr``), rounded up to a sensor sample;
+    ``record_samples`` None keeps all that follow.
+    """
+    first = int(round(transient_time / grid_step)) - 1
+    first_sensor = int(math.ceil(max(first, 0) / decimation))
+    available = (n_grid - 1) // decimation + 1 - first_sensor
+    if record_samples is None:
+        record_samples = available
+    if record_samples > available or record_samples < 1:
+        raise ValueError(
+            f"record_samples={record_samples} but only {available} sensor samples follow the transient"
+        )
+    return first_sensor, record_samples
+
+
+def add_sensor_noise(channels: dict[str, np.ndarray], snr_db: float | None, noise_rng) -> None:
+    """Add white Gaussian noise of power P_signal / 10^(snr/10) to the acceleration (in place)."""
+    if snr_db is None or "acceleration" not in channels:
+        return
+    if noise_rng is None:
+        raise ValueError("snr_db needs a seeded noise_rng")
+    signal = channels["acceleration"]
+    noise_rms = math.sqrt(float(np.mean(signal**2)) / 10 ** (snr_db / 10))
+    channels["acceleration"] = signal + noise_rng.normal(0.0, noise_rms, signal.size)
+
+
+def check_outputs(outputs: tuple[str, ...]) -> None:
+    unknown = set(outputs) - set(CHANNEL_UNITS)
+    if unknown:
+        raise ValueError(f"unknown output channels {sorted(unknown)}; known: {sorted(CHANNEL_UNITS)}")
 
 
 def tacho_pulses(shaft_angle: np.ndarray, pulses_per_revolution: int) -> np.ndarray:
@@ -165,20 +245,12 @@ def sensor_record(
     Noise, when ``snr_db`` is given, is white Gaussian with power P_signal / 10^(snr/10)
     added to the acceleration only.
     """
-    unknown = set(outputs) - set(CHANNEL_UNITS)
-    if unknown:
-        raise ValueError(f"unknown output channels {sorted(unknown)}; known: {sorted(CHANNEL_UNITS)}")
+    check_outputs(outputs)
     groups = physical.to_groups()
     grid_step = response.times[1] - response.times[0]
-    first = int(round(transient_revolutions * groups.revolution_period() / grid_step)) - 1
-    first_sensor = int(math.ceil(max(first, 0) / decimation))
-    available = (response.times.size - 1) // decimation + 1 - first_sensor
-    if record_samples is None:
-        record_samples = available
-    if record_samples > available or record_samples < 1:
-        raise ValueError(
-            f"record_samples={record_samples} but only {available} sensor samples follow the transient"
-        )
+    first_sensor, record_samples = kept_sensor_window(
+        response.times.size, grid_step, transient_revolutions * groups.revolution_period(), decimation, record_samples
+    )
     keep = slice(first_sensor, first_sensor + record_samples)
     # Grid indices of the kept sensor samples: channels that are not measured are read there.
     at = np.arange(first_sensor, first_sensor + record_samples) * decimation
@@ -204,12 +276,7 @@ def sensor_record(
             angle = response.times[at] * groups.mesh_frequency_ratio / groups.teeth_driving
             values = angle if name == "shaft_angle" else tacho_pulses(angle, tacho_pulses_per_revolution)
         full[name] = np.ascontiguousarray(values, dtype=np.float64)
-    if snr_db is not None and "acceleration" in full:
-        if noise_rng is None:
-            raise ValueError("snr_db needs a seeded noise_rng")
-        signal = full["acceleration"]
-        noise_rms = math.sqrt(float(np.mean(signal**2)) / 10 ** (snr_db / 10))
-        full["acceleration"] = signal + noise_rng.normal(0.0, noise_rms, signal.size)
+    add_sensor_noise(full, snr_db, noise_rng)
     sample_rate = physical.natural_frequency / (grid_step * decimation)
     start_time = response.times[0] / physical.natural_frequency + first_sensor / sample_rate
     return SensorRecord(sample_rate, start_time, full, response.contact_switches)

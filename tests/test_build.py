@@ -252,3 +252,60 @@ def test_changed_fields_names_leaves_and_list_items():
     after = {"detect": {"n_boot": 20, "feature_sets": ["mrdmd", "fourier"], "seed": 0}}
     assert changed_fields(before, after) == ["detect.feature_sets: +fourier -wavelet", "detect.n_boot: 10 -> 20"]
     assert changed_fields(before, before) == []
+
+
+IMPACT = """
+extends = "{base}"
+
+[run]
+name = "impact-tiny"
+
+[simulate]
+revolutions = 30
+transient_revolutions = 2
+
+[simulate.impact]
+shaft_speed_rpm = 3000
+
+[simulate.wind]
+duration = 60.0
+time_step = 0.1
+
+[simulate.scenarios]
+severities_percent = [16.0]
+
+[simulate.sensor]
+sample_rate = 20000.0
+
+[features]
+methods = ["wavelet", "fourier"]
+
+[features.windows]
+delay_revolutions = 3
+extra_samples = 1000
+levels = 4
+
+[detect]
+detectors = ["logistic"]
+feature_sets = ["wavelet", "fourier"]
+protocols = ["grouped_cv", "leave_one_wind_out"]
+n_boot = 0
+"""
+
+
+def test_impact_model_recordings_flow_through_the_same_pipeline(tmp_path):
+    from pipelines.mcap_io import read_recording
+
+    root = Path(__file__).resolve().parents[1]
+    config = tmp_path / "impact.toml"
+    config.write_text(IMPACT.format(base=(root / "configs" / "impact-paper.toml").as_posix()))
+    outcome = run_pipeline(config, tmp_path / "run")
+    assert _ran(outcome) == ["simulate", "features", "evaluate"]
+    manifest = json.loads((tmp_path / "run" / "dataset" / "manifest.json").read_text())
+    assert {e["labels"]["model"] for e in manifest["recordings"]} == {"impact"}
+    assert {e["labels"]["wind"] for e in manifest["recordings"]} == {"steady", "turbulent"}
+    cracked = read_recording(tmp_path / "run" / "dataset" / "impact-sev16-steady-r0-cracked.mcap")
+    assert float(cracked.metadata["gearcm.parameters.derived"]["shaft_frequency_hz"]) == 50.0
+    assert int(cracked.metadata["gearcm.simulation"]["impact_events"]) > 0
+    report = json.loads((tmp_path / "run" / "report" / "report.json").read_text())
+    assert {m["protocol"] for m in report["metrics"]} == {"grouped_cv", "leave_one_wind_out"}
