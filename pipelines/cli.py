@@ -402,6 +402,29 @@ def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, 
                         progress=progress)
 
 
+def _record_history(history, config: Path, overrides, outcome) -> tuple[dict, int]:
+    """Append the run's pooled metrics (report.json) to the history; (report, run id)."""
+    import pandas as pd
+
+    from .config import load_config, resolved, section_hash
+    from .history import RunProvenance, append_evaluation
+
+    cfg, _ = load_config(config, overrides or ())
+    report = json.loads((outcome.out / "report" / "report.json").read_text())
+    metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
+    provenance = report["provenance"]
+    run_id = append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
+        config_name=cfg.run.name,
+        config_hash=section_hash(resolved(cfg)),
+        dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
+        features_hash=provenance.get("gearcm.features_config_hash", ""),
+        details={"config_path": str(config), "overrides": list(overrides or ()), "run_dir": str(outcome.out),
+                 "stages_run": [s.name for s in outcome.stages if s.ran]},
+    ))
+    _stderr_console().print(f"history: run {run_id} appended to {history.display}", markup=False, highlight=False, soft_wrap=True)
+    return report, run_id
+
+
 @app.command()
 @user_errors
 def run(
@@ -415,15 +438,26 @@ def run(
     address: AddressOption = None,
     jobs: RunJobsOption = None,
     wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = False,
+    db: Annotated[
+        Optional[str],
+        typer.Option("--db", help="History database for a new evaluation (default: OUT/history.sqlite); see `gearcm history`."),
+    ] = None,
 ) -> None:
     """Run simulate, features, evaluate and the report, each stage cached by content.
 
     A stage reruns only when what it depends on changed (its config sections, its upstream
     artifacts, the gearcm version); OUT/gearcm.lock records every artifact's hash."""
+    from .history import open_history
+
     started = time.perf_counter()
-    outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait)
-    report = json.loads((outcome.out / "report" / "report.json").read_text())
-    ran = [s.name for s in outcome.stages if s.ran]
+    with contextlib.ExitStack() as stack:
+        history = stack.enter_context(open_history(db)) if db else None  # a bad --db fails first
+        outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait)
+        report = json.loads((outcome.out / "report" / "report.json").read_text())
+        ran = [s.name for s in outcome.stages if s.ran]
+        if "evaluate" in ran:  # a new evaluation joins the history (embedded default: SQLite)
+            history = history or stack.enter_context(open_history(outcome.out / "history.sqlite"))
+            _record_history(history, config, overrides, outcome)
     _print_verdict_table(report["summary"], f"{time.perf_counter() - started:.1f} s; "
                          + (f"ran {', '.join(ran)}" if ran else "nothing to rerun"))
     typer.echo(report["verdict"])
@@ -451,31 +485,16 @@ def evaluate(
 
     One row per detector x feature set x protocol x metric, with the dataset hash, the code
     version and a timestamp. Headless: no TTY needed, progress bars off, logs to stderr."""
-    from .config import load_config, resolved, section_hash
-    from .history import RunProvenance, append_evaluation, check_regressions, open_history
+    from .history import check_regressions, open_history
 
-    cfg, _ = load_config(config, overrides or ())
     with open_history(db) as history:  # a bad --db fails before the run, not after it
         outcome = _run_with_log(config, out, overrides, None, executor, address, jobs, wait)
-        report = json.loads((outcome.out / "report" / "report.json").read_text())
-        import pandas as pd
-
-        metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
-        provenance = report["provenance"]
-        run_id = append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
-            config_name=cfg.run.name,
-            config_hash=section_hash(resolved(cfg)),
-            dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
-            features_hash=provenance.get("gearcm.features_config_hash", ""),
-            details={"config_path": str(config), "overrides": list(overrides or ()), "run_dir": str(outcome.out),
-                     "stages_run": [s.name for s in outcome.stages if s.ran]},
-        ))
-        _stderr_console().print(f"history: run {run_id} appended to {history.display}", markup=False, highlight=False)
+        report, run_id = _record_history(history, config, overrides, outcome)
         _print_verdict_table(report["summary"], f"history run {run_id}")
         if fail_on_regression is not None:
             check_regressions(history, run_id, fail_on_regression)
             _stderr_console().print(f"no metric fell by more than {fail_on_regression:g} against the previous run",
-                                    markup=False, highlight=False)
+                                    markup=False, highlight=False, soft_wrap=True)
 
 
 @app.command()

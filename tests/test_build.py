@@ -219,6 +219,20 @@ def test_cli_run_prints_the_report_path_and_a_verdict_table(built, tiny):
     assert "AUC of the best pair per protocol" in result.output and "grouped_cv" in result.output
 
 
+def test_cli_run_records_each_new_evaluation_in_the_run_history(tiny, tmp_path):
+    from pipelines.history import open_history, runs
+
+    out = tmp_path / "run"
+    for args in ([], [], ["--set", "detect.n_boot=3"]):
+        result = runner.invoke(app, ["run", str(tiny), "--out", str(out), *args])
+        assert result.exit_code == 0, result.output
+    with open_history(out / "history.sqlite") as history:
+        assert len(runs(history)) == 2  # the rerun with nothing changed adds no row
+    shared = tmp_path / "team.sqlite"
+    result = runner.invoke(app, ["run", str(tiny), "--out", str(out), "--force", "evaluate", "--db", str(shared)])
+    assert result.exit_code == 0 and f"appended to {shared}" in result.output
+
+
 def test_evaluate_appends_history_and_fails_on_a_real_regression(built, tiny, tmp_path):
     """Burying the signal in sensor noise (SNR -20 dB) must register as a regression."""
     out, _, _ = built

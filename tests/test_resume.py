@@ -69,7 +69,8 @@ def _files(run: Path) -> dict[str, bytes]:
     """Every file of the run directory but the lock's timings and the run lock."""
     out = {}
     for path in sorted(run.rglob("*")):
-        if path.is_file() and path.name != ".gearcm.run.lock":
+        # history.sqlite logs each evaluation with its time: a record of runs, not an artifact
+        if path.is_file() and path.name != ".gearcm.run.lock" and not path.name.startswith("history.sqlite"):
             out[path.relative_to(run).as_posix()] = path.read_bytes()
     lock = json.loads(out.pop(LOCK_FILE))
     for stage in lock["stages"].values():
