@@ -118,7 +118,7 @@ def open_pool(spec: ExecutorSpec) -> Iterator[TaskPool]:
             client = stack.enter_context(Client(cluster))
         else:
             try:
-                client = stack.enter_context(Client(spec.address, timeout="10s"))
+                client = stack.enter_context(Client(spec.address, timeout="5s"))
             except (OSError, TimeoutError) as error:
                 raise DataError(f"--address {spec.address}: cannot reach a Dask scheduler ({error})") from None
         yield TaskPool(spec, client.get_executor())

@@ -164,6 +164,25 @@ def test_dask_local_cluster_builds_byte_identical_artifacts(built, tiny, tmp_pat
         assert theirs[stage]["artifact"] == ours[stage]["artifact"]
 
 
+def test_a_running_dask_scheduler_by_address_builds_the_same_bytes(built, tiny, tmp_path):
+    from distributed import LocalCluster
+
+    out, _, _ = built
+    run_pipeline(tiny, out)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        other = tmp_path / "remote"
+        run_pipeline(tiny, other, executor=ExecutorSpec(kind="dask", address=cluster.scheduler_address))
+    ours, theirs = read_lock(out)["stages"], read_lock(other)["stages"]
+    assert theirs["features"]["artifact"] == ours["features"]["artifact"]
+    assert theirs["simulate"]["outputs"] == ours["simulate"]["outputs"]
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tiny, tmp_path):
+    result = runner.invoke(app, ["run", str(tiny), "--out", str(tmp_path / "x"), "--executor", "dask",
+                                 "--address", "tcp://127.0.0.1:9"])
+    assert result.exit_code == 1 and "cannot reach a Dask scheduler" in result.output, result.output
+
+
 def _hold_lock(out: str, ready, release) -> None:
     with run_directory_lock(Path(out)):
         ready.set()
