@@ -235,25 +235,31 @@ def export(
     typer.echo(f"wrote {n} samples of {channel} to {out}")
 
 
+SetOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="Override a config value: section.key=value (repeatable), e.g. simulate.revolutions=20."),
+]
+
+
 @config_app.command("validate")
 @user_errors
-def config_validate(config: ConfigArg) -> None:
+def config_validate(config: ConfigArg, overrides: SetOption = None) -> None:
     """Check a config; each problem is reported with its field."""
     from .config import config_hash, load_config
     from .simulate_stage import plan_recordings
 
-    cfg, _ = load_config(config)
+    cfg, _ = load_config(config, overrides or ())
     n = len(plan_recordings(cfg))
     typer.echo(f"{config}: valid ({n} recordings, config hash {config_hash(cfg)[:12]})")
 
 
 @config_app.command("show")
 @user_errors
-def config_show(config: ConfigArg) -> None:
+def config_show(config: ConfigArg, overrides: SetOption = None) -> None:
     """Print the resolved config, defaults included, as JSON."""
     from .config import load_config, resolved
 
-    cfg, _ = load_config(config)
+    cfg, _ = load_config(config, overrides or ())
     typer.echo(json.dumps(resolved(cfg), indent=2, sort_keys=True))
 
 
@@ -370,10 +376,6 @@ def _print_verdict_table(summary: dict, note: str) -> None:
 
 # --------------------------------------------------------------------------- run
 
-SetOption = Annotated[
-    Optional[list[str]],
-    typer.Option("--set", help="Override a config value: section.key=value (repeatable), e.g. simulate.revolutions=20."),
-]
 ExecutorOption = Annotated[
     str, typer.Option("--executor", help="Where simulate and features tasks run: local, dask or dask-local.")
 ]

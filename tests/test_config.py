@@ -135,3 +135,16 @@ def test_snr_variants_carry_noise_of_the_stated_power(tmp_path):
             noise = rec.signals["acceleration"].samples - clean
             measured = 10 * math.log10(np.mean(clean**2) / np.mean(noise**2))
             assert abs(measured - snr) < 0.2
+
+
+def test_config_show_and_validate_take_set_overrides():
+    from typer.testing import CliRunner
+
+    from pipelines.cli import app
+
+    runner = CliRunner()
+    paper = str(ROOT / "configs" / "paper.toml")
+    shown = runner.invoke(app, ["config", "show", paper, "--set", "simulate.revolutions=20"])
+    assert shown.exit_code == 0 and '"revolutions": 20.0' in shown.output
+    bad = runner.invoke(app, ["config", "validate", paper, "--set", "simulate.revolutions=-1"])
+    assert bad.exit_code == 2 and "simulate.revolutions" in bad.output and "--set" in bad.output
