@@ -25,6 +25,9 @@ bench: $(VENV)/.dev
 	$(PY) bench/simulate.py
 	$(VENV)/bin/gearcm simulate configs/paper.toml --out runs/bench/paper
 	$(PY) bench/features.py --paper runs/bench/paper
+	$(PY) bench/pipeline.py
+	$(PY) bench/impact_sweep.py
+	$(PY) bench/fuzz.py --examples 1000
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
