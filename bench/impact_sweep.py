@@ -117,6 +117,9 @@ def main() -> None:
     kept = min(400, periods // 5)
     speeds = np.linspace(dyn.sweep_min_rpm, dyn.sweep_max_rpm, n_speeds)
     poincare_sweep(train, speeds[:2], transient_periods=2, kept_periods=2)  # compile / load the cache
+    warm = train.with_speed(speeds[0])
+    simulate_impact_train(warm, TimeGrid(step=impact_grid(warm)[0], n_samples=4), store_start=4)  # same
+    print(f"load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
     started = time.perf_counter()
     points, modes, impacts = poincare_sweep(train, speeds, transient_periods=periods - kept, kept_periods=kept)
     ours = time.perf_counter() - started

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numba
 import numpy as np
 
 from .gear_pair import crack_factor
@@ -482,7 +483,8 @@ def poincare_sweep(
     """
     speeds = np.asarray(speeds_rpm, dtype=np.float64)
     params, steps, per, _ = _sweep_inputs(train, speeds, min_samples_per_mesh, steps_per_natural_period)
-    return poincare_sweep_kernel(params, steps, per, int(transient_periods), int(kept_periods), np.zeros(6))
+    return poincare_sweep_kernel(params, steps, per, int(transient_periods), int(kept_periods), np.zeros(6),
+                                 numba.get_num_threads())
 
 
 def _sweep_inputs(train: ImpactTrain, speeds: np.ndarray, min_samples_per_mesh: int, steps_per_natural_period: int):
@@ -514,7 +516,7 @@ def lyapunov_sweep(
     speeds = np.asarray(speeds_rpm, dtype=np.float64)
     params, steps, per, scales = _sweep_inputs(train, speeds, min_samples_per_mesh, steps_per_natural_period)
     return lyapunov_sweep_kernel(params, steps, per, int(transient_periods), int(periods), np.zeros(6), scales,
-                                 float(separation))
+                                 float(separation), numba.get_num_threads())
 
 
 def impact_sensor_record(

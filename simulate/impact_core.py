@@ -30,6 +30,12 @@ transition rule of that surface is applied there:
 A step that starts and ends inside the gap but approaches the flank and recedes within the
 step (a grazing hop) is caught by the cubic Hermite interpolant of the gap, so no impact is
 missed between grid points.
+
+Cost (docs/impact.md, Benchmark): an event-free interval is advanced by the inlined
+``_clean_step`` (one RK4 step, 3 cosines when meshing, none in free flight without F3/F4),
+with the parameters passed by value as a tuple, so no array reference counting per step;
+intervals with a crossing go to ``_advance_events``. The sweep kernels deal their cases
+round-robin to the threads.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 # Indices of the packed parameter vector (see ImpactTrain.packed()).
 M1, M2, M3, M4 = 0, 1, 2, 3
@@ -61,24 +68,44 @@ _MAX_EVENTS_PER_INTERVAL = 200
 
 
 @njit(cache=True, inline="always")
-def _field(t, u, vu, z, vz, w, vw, mode, kf, fx, p):
-    """Relative accelerations (u'', z'', w'') and the signed mesh force P in ``mode``.
+def _excitation(t, kf, mode, p):
+    """The time-varying coefficients at time t (s): (k, c_f).
+
+    k = (k0 + kw cos(w_m t + phi_m)) kf (N/m) is evaluated only in the meshing modes +-1
+    (free flight and the chatter tail do not use it: 0 there); c_f = cos(w_f t + phi_f) only
+    when a load fluctuation F3 or F4 is set (0 otherwise, which leaves F_in, F_out exactly
+    unchanged). So a free-flight RK4 step of the unfluctuated train needs no cosine and a
+    meshing one three (t, t + h/2, t + h), against eight when each stage evaluated both.
+    """
+    k = 0.0
+    if mode == 1 or mode == -1:
+        k = (p[K0] + p[KW] * math.cos(p[WM] * t + p[PHM])) * kf
+    fluct = 0.0
+    if p[FINA] != 0.0 or p[FOUTA] != 0.0:
+        fluct = math.cos(p[WF] * t + p[PHF])
+    return k, fluct
+
+
+@njit(cache=True, inline="always")
+def _field_k(u, vu, z, vz, w, vw, mode, k, fluct, fx, p):
+    """Relative accelerations (u'', z'', w'') and the signed mesh force P in ``mode``, given
+    the mesh stiffness k (N/m) and the fluctuation cosine c_f of :func:`_excitation`.
 
     m3 x3'' = F_in - S3, m1 x1'' = S3 - P, m2 x2'' = P - S4, m4 x4'' = S4 - F_out with the
-    shaft forces S3 = k3 u + c3 u', S4 = k4 w + c4 w'.
+    shaft forces S3 = k3 u + c3 u', S4 = k4 w + c4 w', F_in = F1/r_b1 + F3/r_b1 c_f + fx,
+    F_out = F2/r_b2 + F4/r_b2 c_f; P = k (z -+ b) + c z' (mode +-1), 0 (mode 0), the
+    constraint force (m2 S3 + m1 S4) / (m1 + m2) that holds z'' = 0 (mode +-2).
     """
     m1 = p[M1]
     m2 = p[M2]
     s3 = p[K3] * u + p[C3] * vu
     s4 = p[K4] * w + p[C4] * vw
-    fluct = math.cos(p[WF] * t + p[PHF])
     fin = p[FIN] + p[FINA] * fluct + fx
     fout = p[FOUT] + p[FOUTA] * fluct
     b = p[HALF_BACKLASH]
     if mode == 0:
         force = 0.0
     elif mode == 1 or mode == -1:
-        k = (p[K0] + p[KW] * math.cos(p[WM] * t + p[PHM])) * kf
         force = k * (z - mode * b) + p[CM] * vz
     else:
         force = (m2 * s3 + m1 * s4) / (m1 + m2)
@@ -90,13 +117,27 @@ def _field(t, u, vu, z, vz, w, vw, mode, kf, fx, p):
 
 
 @njit(cache=True, inline="always")
+def _field(t, u, vu, z, vz, w, vw, mode, kf, fx, p):
+    """:func:`_field_k` at time t (s) with the crack factor kf and the extra drive force fx (N)."""
+    k, fluct = _excitation(t, kf, mode, p)
+    return _field_k(u, vu, z, vz, w, vw, mode, k, fluct, fx, p)
+
+
+@njit(cache=True, inline="always")
 def _stiffness(t, kf, p):
     return (p[K0] + p[KW] * math.cos(p[WM] * t + p[PHM])) * kf
 
 
 @njit(cache=True)
 def _rk4(t, h, y, mode, kf0, dkf, fx0, dfx, tk, p):
-    """One RK4 step of length h from time t in a fixed mode; kf, fx linear in time."""
+    """One classical RK4 step of length h (s) from time t in a fixed mode; kf, fx are linear
+    in time: kf(t') = kf0 + dkf (t' - tk).
+
+    The excitation (k, c_f) is evaluated once at each of the three stage times t, t + h/2
+    (shared by stages 2 and 3) and t + h. Returns the new state (6-tuple) and the mesh
+    stiffness k(t + h) (N/m; 0 outside the meshing modes), which the caller reuses for the
+    contact-force switching function at the end of the step.
+    """
     u, vu, z, vz, w, vw = y
     th = t + 0.5 * h
     te = t + h
@@ -106,28 +147,31 @@ def _rk4(t, h, y, mode, kf0, dkf, fx0, dfx, tk, p):
     fx_a = fx0 + dfx * (t - tk)
     fx_h = fx0 + dfx * (th - tk)
     fx_e = fx0 + dfx * (te - tk)
-    a1u, a1z, a1w, _ = _field(t, u, vu, z, vz, w, vw, mode, kf_a, fx_a, p)
+    k_a, c_a = _excitation(t, kf_a, mode, p)
+    k_h, c_h = _excitation(th, kf_h, mode, p)
+    k_e, c_e = _excitation(te, kf_e, mode, p)
+    a1u, a1z, a1w, _ = _field_k(u, vu, z, vz, w, vw, mode, k_a, c_a, fx_a, p)
     u2 = u + 0.5 * h * vu
     vu2 = vu + 0.5 * h * a1u
     z2 = z + 0.5 * h * vz
     vz2 = vz + 0.5 * h * a1z
     w2 = w + 0.5 * h * vw
     vw2 = vw + 0.5 * h * a1w
-    a2u, a2z, a2w, _ = _field(th, u2, vu2, z2, vz2, w2, vw2, mode, kf_h, fx_h, p)
+    a2u, a2z, a2w, _ = _field_k(u2, vu2, z2, vz2, w2, vw2, mode, k_h, c_h, fx_h, p)
     u3 = u + 0.5 * h * vu2
     vu3 = vu + 0.5 * h * a2u
     z3 = z + 0.5 * h * vz2
     vz3 = vz + 0.5 * h * a2z
     w3 = w + 0.5 * h * vw2
     vw3 = vw + 0.5 * h * a2w
-    a3u, a3z, a3w, _ = _field(th, u3, vu3, z3, vz3, w3, vw3, mode, kf_h, fx_h, p)
+    a3u, a3z, a3w, _ = _field_k(u3, vu3, z3, vz3, w3, vw3, mode, k_h, c_h, fx_h, p)
     u4 = u + h * vu3
     vu4 = vu + h * a3u
     z4 = z + h * vz3
     vz4 = vz + h * a3z
     w4 = w + h * vw3
     vw4 = vw + h * a3w
-    a4u, a4z, a4w, _ = _field(te, u4, vu4, z4, vz4, w4, vw4, mode, kf_e, fx_e, p)
+    a4u, a4z, a4w, _ = _field_k(u4, vu4, z4, vz4, w4, vw4, mode, k_e, c_e, fx_e, p)
     h6 = h / 6.0
     return (
         u + h6 * (vu + 2.0 * vu2 + 2.0 * vu3 + vu4),
@@ -136,24 +180,43 @@ def _rk4(t, h, y, mode, kf0, dkf, fx0, dfx, tk, p):
         vz + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z),
         w + h6 * (vw + 2.0 * vw2 + 2.0 * vw3 + vw4),
         vw + h6 * (a1w + 2.0 * a2w + 2.0 * a3w + a4w),
-    )
+    ), k_e
 
 
 @njit(cache=True, inline="always")
-def _switching(t, y, mode, kind, side, kf, p):
-    """The switching function watched in ``mode``: >= 0 while the mode holds.
+def _switching_k(y, kind, side, k, p):
+    """The switching function watched in a mode: >= 0 while the mode holds.
 
     kind 0: gap b - s z (free flight towards flank s); kind 1: contact force
     k (s z - b) + c s z' (meshing on flank s); kind 2: minus the virtual contact force
-    (a residual overlap on flank s that may re-mesh).
+    (a residual overlap on flank s that may re-mesh). k: the mesh stiffness (N/m) at the
+    time of y (unused for kind 0).
     """
     z = y[2]
     vz = y[3]
     b = p[HALF_BACKLASH]
     if kind == 0:
         return b - side * z
-    force = _stiffness(t, kf, p) * (side * z - b) + p[CM] * side * vz
+    force = k * (side * z - b) + p[CM] * side * vz
     return force if kind == 1 else -force
+
+
+@njit(cache=True, inline="always")
+def _switching(t, y, mode, kind, side, kf, p):
+    """:func:`_switching_k` at time t (s), the stiffness evaluated there if kind needs it."""
+    k = 0.0
+    if kind != 0:
+        k = _stiffness(t, kf, p)
+    return _switching_k(y, kind, side, k, p)
+
+
+@njit(cache=True, inline="always")
+def _switching_after(t, y, mode, kind, side, kf, k_step, p):
+    """:func:`_switching` at the end time t of an RK4 step that returned k_step = k(t):
+    in the meshing modes the step's own stiffness is reused (same time, same value)."""
+    if kind != 0 and (mode == 1 or mode == -1):
+        return _switching_k(y, kind, side, k_step, p)
+    return _switching(t, y, mode, kind, side, kf, p)
 
 
 @njit(cache=True)
@@ -191,15 +254,15 @@ def _hermite_dips(f0, d0, f1, d1, h):
 def _locate(t, y, mode, kind, side, lo, f_lo, hi, f_hi, kf0, dkf, fx0, dfx, tk, p):
     """Root in (lo, hi] of the switching function along the RK4 map (Illinois regula falsi)."""
     theta = hi
-    ye = _rk4(t, hi, y, mode, kf0, dkf, fx0, dfx, tk, p)
+    ye, _ = _rk4(t, hi, y, mode, kf0, dkf, fx0, dfx, tk, p)
     which = 0
     for _ in range(80):
         theta = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
         if not (lo < theta <= hi):
             theta = 0.5 * (lo + hi)
-        ye = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
+        ye, k_e = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
         kf = kf0 + dkf * (t + theta - tk)
-        g = _switching(t + theta, ye, mode, kind, side, kf, p)
+        g = _switching_after(t + theta, ye, mode, kind, side, kf, k_e, p)
         if g <= 0.0:  # on the surface counts as past it, so `hi` always tracks the root
             hi, f_hi = theta, g
             if which == 1:
@@ -215,7 +278,7 @@ def _locate(t, y, mode, kind, side, lo, f_lo, hi, f_hi, kf0, dkf, fx0, dfx, tk, 
     # Land just past the surface (f < 0) so the new mode starts on its own side.
     if theta != hi:
         theta = hi
-        ye = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
+        ye, _ = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
     return theta, ye
 
 
@@ -226,16 +289,102 @@ def _inside_point(t, y, mode, kind, side, hi, kf0, dkf, fx0, dfx, tk, p):
     theta = hi
     for _ in range(60):
         theta *= 0.5
-        ye = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
+        ye, k_e = _rk4(t, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
         kf = kf0 + dkf * (t + theta - tk)
-        g = _switching(t + theta, ye, mode, kind, side, kf, p)
+        g = _switching_after(t + theta, ye, mode, kind, side, kf, k_e, p)
         if g > 0.0:
             return theta, g
     return -1.0, 0.0
 
 
 @njit(cache=True)
+def _free_flight_event(t_now, hh, y, yn, kf0, dkf, fx0, dfx, tk, p):
+    """The first switching surface crossed by a free-flight step y -> yn over [t_now, t_now + hh].
+
+    Per flank s = +-1: the gap b - s z turning negative (kind 0), or, in a residual overlap
+    s z > b after a damped separation, the virtual contact force rising through zero
+    (kind 2); a gap that stays positive at both ends but whose cubic Hermite interpolant
+    dips below zero (approach then recession inside the step) is confirmed by an RK4 step
+    to the dip (a grazing hop). Returns (kind, side, hi, f_hi, f_lo): kind -1 if the step is
+    clean, else the end time hi (s after t_now) bracketing the crossing and the switching
+    function there and at the start.
+    """
+    b = p[HALF_BACKLASH]
+    event_kind = -1
+    event_side = 0
+    f_lo = 0.0
+    f_hi = 0.0
+    hi = hh
+    kf_end = kf0 + dkf * (t_now + hh - tk)
+    for side in (1, -1):
+        overlap = side * y[2] > b
+        kind = 2 if overlap else 0
+        kf_start = kf0 + dkf * (t_now - tk)
+        f0 = _switching(t_now, y, 0, kind, side, kf_start, p)
+        f1 = _switching(t_now + hh, yn, 0, kind, side, kf_end, p)
+        if overlap and side * yn[2] <= b:
+            continue  # the overlap closed: plain free flight
+        cand_hi = hh
+        if f1 >= 0.0:
+            if kind != 0:
+                continue
+            # Approach then recession inside the step: a grazing hop may hide here.
+            d0 = -side * y[3]
+            d1 = -side * yn[3]
+            if not (d0 < 0.0 and d1 > 0.0):
+                continue
+            dip = _hermite_dips(f0, d0, f1, d1, hh)
+            if dip < 0.0:
+                continue
+            yd, _ = _rk4(t_now, dip, y, 0, kf0, dkf, fx0, dfx, tk, p)
+            f1 = _switching(t_now + dip, yd, 0, kind, side, kf0 + dkf * (t_now + dip - tk), p)
+            if f1 >= 0.0:
+                continue
+            cand_hi = dip
+        if cand_hi < hi or event_kind < 0:
+            event_kind = kind
+            event_side = side
+            hi = cand_hi
+            f_hi = f1
+            f_lo = f0
+    return event_kind, event_side, hi, f_hi, f_lo
+
+
+@njit(cache=True, inline="always")
+def _clean_step(t, h, y, mode, kf0, dkf, fx0, dfx, p):
+    """The RK4 step over [t, t + h] if it crosses no switching surface: (True, y(t + h));
+    else (False, y) and the interval must go to :func:`_advance_events`. Chatter tails
+    (mode +-2) always go there. The same step and checks as :func:`_advance_events` makes,
+    so the result is the same to the last bit either way."""
+    if mode != 2 and mode != -2:
+        yn, k_end = _rk4(t, h, y, mode, kf0, dkf, fx0, dfx, t, p)
+        if mode == 0:
+            kind, _, _, _, _ = _free_flight_event(t, h, y, yn, kf0, dkf, fx0, dfx, t, p)
+            if kind < 0:
+                return True, yn
+        elif not (_switching_k(yn, 1, mode, k_end, p) < 0.0):
+            return True, yn
+    return False, y
+
+
+@njit(cache=True)
 def advance_interval(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_kind, ev_v, counters):
+    """Advance the state over one grid interval [t, t + h], handling every event inside.
+
+    Returns (y, mode, stuck_end) at t + h; ``kf``, ``fx`` as :func:`_advance_events`. Most
+    intervals have no event: the loops of the kernels call :func:`_clean_step` first
+    (inlined, no arrays: passing the event-log arrays per step cost, in reference counting,
+    about as much as the RK4 step itself) and only an interval with a crossing or a chatter
+    tail goes to :func:`_advance_events`.
+    """
+    clean, yn = _clean_step(t, h, y, mode, kf0, dkf, fx0, dfx, p)
+    if clean:
+        return yn, mode, stuck_end
+    return _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_kind, ev_v, counters)
+
+
+@njit(cache=True)
+def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_kind, ev_v, counters):
     """Advance the state over one grid interval [t, t + h], handling every event inside.
 
     Returns (y, mode, stuck_end) at t + h. ``kf`` (crack factor of the mesh stiffness) and
@@ -254,7 +403,7 @@ def advance_interval(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_k
         if mode == 2 or mode == -2:
             if stuck_end - t_now < hh:
                 hh = max(stuck_end - t_now, 0.0)
-        yn = _rk4(t_now, hh, y, mode, kf0, dkf, fx0, dfx, tk, p)
+        yn, k_end = _rk4(t_now, hh, y, mode, kf0, dkf, fx0, dfx, tk, p)
         kf_end = kf0 + dkf * (t_now + hh - tk)
         event_kind = -1
         event_side = 0
@@ -263,39 +412,9 @@ def advance_interval(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_k
         f_hi = 0.0
         hi = hh
         if mode == 0 and n_events < _MAX_EVENTS_PER_INTERVAL:
-            for side in (1, -1):
-                overlap = side * y[2] > b
-                kind = 2 if overlap else 0
-                kf_start = kf0 + dkf * (t_now - tk)
-                f0 = _switching(t_now, y, 0, kind, side, kf_start, p)
-                f1 = _switching(t_now + hh, yn, 0, kind, side, kf_end, p)
-                if overlap and side * yn[2] <= b:
-                    continue  # the overlap closed: plain free flight
-                cand_hi = hh
-                if f1 >= 0.0:
-                    if kind != 0:
-                        continue
-                    # Approach then recession inside the step: a grazing hop may hide here.
-                    d0 = -side * y[3]
-                    d1 = -side * yn[3]
-                    if not (d0 < 0.0 and d1 > 0.0):
-                        continue
-                    dip = _hermite_dips(f0, d0, f1, d1, hh)
-                    if dip < 0.0:
-                        continue
-                    yd = _rk4(t_now, dip, y, 0, kf0, dkf, fx0, dfx, tk, p)
-                    f1 = _switching(t_now + dip, yd, 0, kind, side, kf0 + dkf * (t_now + dip - tk), p)
-                    if f1 >= 0.0:
-                        continue
-                    cand_hi = dip
-                if cand_hi < hi or event_kind < 0:
-                    event_kind = kind
-                    event_side = side
-                    hi = cand_hi
-                    f_hi = f1
-                    f_lo = f0
+            event_kind, event_side, hi, f_hi, f_lo = _free_flight_event(t_now, hh, y, yn, kf0, dkf, fx0, dfx, tk, p)
         elif (mode == 1 or mode == -1) and n_events < _MAX_EVENTS_PER_INTERVAL:
-            f1 = _switching(t_now + hh, yn, mode, 1, mode, kf_end, p)
+            f1 = _switching_k(yn, 1, mode, k_end, p)  # k_end = k(t_now + hh) from the step
             if f1 < 0.0:
                 event_kind = 1
                 event_side = mode
@@ -326,7 +445,7 @@ def advance_interval(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_k
                                 kf0, dkf, fx0, dfx, tk, p)
         else:
             theta = hi * 1e-12
-            ye = _rk4(t_now, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
+            ye, _ = _rk4(t_now, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
         t_ev = t_now + theta
         done += theta
         n_events += 1
@@ -394,7 +513,7 @@ def _forcing_at(values, k, default):
 
 
 @njit(cache=True)
-def integrate_impact_train(p, t0, step, n_intervals, substeps, y0, mode0, stiffness_factor, drive_force,
+def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, stiffness_factor, drive_force,
                            store_start, store_stride, event_capacity):
     """Integrate from (y0, mode0) at t0 over n_intervals grid intervals of ``step`` seconds.
 
@@ -408,6 +527,7 @@ def integrate_impact_train(p, t0, step, n_intervals, substeps, y0, mode0, stiffn
     ``counters[2]`` entries are valid), counters (events, impacts, logged), the final
     state (6,), mode and chatter end time.
     """
+    p = to_fixed_tuple(packed, N_PARAMS)  # by value in the hot calls: no reference counting
     if store_start < 1:
         store_start = 1
     n_store = 0
@@ -434,8 +554,14 @@ def integrate_impact_train(p, t0, step, n_intervals, substeps, y0, mode0, stiffn
         dfx /= step
         for i in range(substeps):
             ts = t + i * h
-            y, mode, stuck_end = advance_interval(ts, h, y, mode, stuck_end, kf0 + dkf * (ts - t), dkf,
-                                                  fx0 + dfx * (ts - t), dfx, p, ev_t, ev_kind, ev_v, counters)
+            kfs = kf0 + dkf * (ts - t)
+            fxs = fx0 + dfx * (ts - t)
+            clean, yn = _clean_step(ts, h, y, mode, kfs, dkf, fxs, dfx, p)
+            if clean:
+                y = yn
+            else:
+                y, mode, stuck_end = _advance_events(ts, h, y, mode, stuck_end, kfs, dkf, fxs, dfx, p,
+                                                     ev_t, ev_kind, ev_v, counters)
         kk = k + 1
         if kk >= store_start and (kk - store_start) % store_stride == 0 and j < n_store:
             te = t0 + kk * step
@@ -455,13 +581,18 @@ def integrate_impact_train(p, t0, step, n_intervals, substeps, y0, mode0, stiffn
 @njit(cache=True)
 def _run_free(p, t, step, n, y, mode, stuck_end, ev_t, ev_kind, ev_v, counters):
     for k in range(n):
-        y, mode, stuck_end = advance_interval(t + k * step, step, y, mode, stuck_end, 1.0, 0.0, 0.0, 0.0,
-                                              p, ev_t, ev_kind, ev_v, counters)
+        tk = t + k * step
+        clean, yn = _clean_step(tk, step, y, mode, 1.0, 0.0, 0.0, 0.0, p)
+        if clean:
+            y = yn
+        else:
+            y, mode, stuck_end = _advance_events(tk, step, y, mode, stuck_end, 1.0, 0.0, 0.0, 0.0, p,
+                                                 ev_t, ev_kind, ev_v, counters)
     return y, mode, stuck_end
 
 
 @njit(cache=True)
-def largest_lyapunov_kernel(p, step, samples_per_period, transient_periods, periods, y0, scales, d0):
+def largest_lyapunov_kernel(packed, step, samples_per_period, transient_periods, periods, y0, scales, d0):
     """Largest Lyapunov exponent (1/s) by two nearby trajectories renormalised (Benettin).
 
     The perturbed trajectory obeys the same event rules, so the jumps of the impact map are
@@ -473,6 +604,7 @@ def largest_lyapunov_kernel(p, step, samples_per_period, transient_periods, peri
     of the perturbation, so the measurement waits for the next period. The first periods // 10 renormalisations (alignment with the
     most expanding direction) are not counted. Returns (exponent, renormalisations counted).
     """
+    p = to_fixed_tuple(packed, N_PARAMS)
     ev_t = np.empty(0)
     ev_kind = np.empty(0, dtype=np.int64)
     ev_v = np.empty(0)
@@ -526,46 +658,61 @@ def largest_lyapunov_kernel(p, step, samples_per_period, transient_periods, peri
 
 
 @njit(cache=True, parallel=True)
-def poincare_sweep_kernel(params, steps, samples_per_period, transient_periods, kept_periods, y0):
+def poincare_sweep_kernel(params, steps, samples_per_period, transient_periods, kept_periods, y0, threads):
     """Stroboscopic (once per mesh period) samples of (z, z') for many parameter vectors.
 
     params: (n_cases, N_PARAMS); steps, samples_per_period: (n_cases,). Every case starts
     from y0 in free flight at t = 0. Returns points (n_cases, kept_periods, 2), the mode at
     each sample (n_cases, kept_periods) and the impact counts (n_cases,) over the whole run.
+    ``threads``: numba.get_num_threads() of the caller (the cases are dealt round-robin to
+    that many workers; passed in because a compiled call to it cannot be cached).
     """
     n_cases = params.shape[0]
     points = np.empty((n_cases, kept_periods, 2))
     modes = np.empty((n_cases, kept_periods), dtype=np.int64)
     impacts = np.zeros(n_cases, dtype=np.int64)
-    for i in prange(n_cases):
-        p = params[i]
-        step = steps[i]
-        n = samples_per_period[i]
-        ev_t = np.empty(0)
-        ev_kind = np.empty(0, dtype=np.int64)
-        ev_v = np.empty(0)
-        counters = np.zeros(3, dtype=np.int64)
-        y = (y0[0], y0[1], y0[2], y0[3], y0[4], y0[5])
-        y, mode, stuck = _run_free(p, 0.0, step, transient_periods * n, y, 0, 0.0, ev_t, ev_kind, ev_v, counters)
-        t = transient_periods * n * step
-        for j in range(kept_periods):
-            y, mode, stuck = _run_free(p, t, step, n, y, mode, stuck, ev_t, ev_kind, ev_v, counters)
-            t += n * step
-            points[i, j, 0] = y[2]
-            points[i, j, 1] = y[3]
-            modes[i, j] = mode
-        impacts[i] = counters[CT_IMPACTS]
+    # Cases round-robin over the threads: the cost per case falls with speed (steps per mesh
+    # period ~ 1/n), so prange's equal contiguous chunks would leave one thread with the slow
+    # low speeds (72 % of the work on 2 threads for 5,000-40,000 r/min).
+    workers = max(1, min(threads, n_cases))
+    for c in prange(workers):
+        for i in range(c, n_cases, workers):
+            _poincare_case(params[i], steps[i], samples_per_period[i], transient_periods, kept_periods, y0,
+                           points[i], modes[i], impacts, i)
     return points, modes, impacts
 
 
+@njit(cache=True)
+def _poincare_case(packed, step, n, transient_periods, kept_periods, y0, points, modes, impacts, i):
+    """One case of poincare_sweep_kernel; writes points (kept, 2), modes (kept,), impacts[i]."""
+    p = to_fixed_tuple(packed, N_PARAMS)
+    ev_t = np.empty(0)
+    ev_kind = np.empty(0, dtype=np.int64)
+    ev_v = np.empty(0)
+    counters = np.zeros(3, dtype=np.int64)
+    y = (y0[0], y0[1], y0[2], y0[3], y0[4], y0[5])
+    y, mode, stuck = _run_free(p, 0.0, step, transient_periods * n, y, 0, 0.0, ev_t, ev_kind, ev_v, counters)
+    t = transient_periods * n * step
+    for j in range(kept_periods):
+        y, mode, stuck = _run_free(p, t, step, n, y, mode, stuck, ev_t, ev_kind, ev_v, counters)
+        t += n * step
+        points[j, 0] = y[2]
+        points[j, 1] = y[3]
+        modes[j] = mode
+    impacts[i] = counters[CT_IMPACTS]
+
+
 @njit(cache=True, parallel=True)
-def lyapunov_sweep_kernel(params, steps, samples_per_period, transient_periods, periods, y0, scales, d0):
-    """largest_lyapunov_kernel for many parameter vectors in parallel; scales (n_cases, 6).
-    Returns exponents (1/s) and renormalisation counts, each (n_cases,)."""
+def lyapunov_sweep_kernel(params, steps, samples_per_period, transient_periods, periods, y0, scales, d0, threads):
+    """largest_lyapunov_kernel for many parameter vectors in parallel; scales (n_cases, 6);
+    threads as poincare_sweep_kernel. Returns exponents (1/s) and renormalisation counts,
+    each (n_cases,)."""
     n_cases = params.shape[0]
     exponents = np.empty(n_cases)
     renorms = np.empty(n_cases, dtype=np.int64)
-    for i in prange(n_cases):
-        exponents[i], renorms[i] = largest_lyapunov_kernel(params[i], steps[i], samples_per_period[i],
-                                                           transient_periods, periods, y0, scales[i], d0)
+    workers = max(1, min(threads, n_cases))
+    for c in prange(workers):  # round-robin over the threads, as poincare_sweep_kernel
+        for i in range(c, n_cases, workers):
+            exponents[i], renorms[i] = largest_lyapunov_kernel(params[i], steps[i], samples_per_period[i],
+                                                               transient_periods, periods, y0, scales[i], d0)
     return exponents, renorms

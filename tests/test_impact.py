@@ -157,6 +157,25 @@ def test_without_contact_loss_the_model_is_the_smooth_linear_train(paper):
     assert np.max(np.abs(r.states[:, 0] - u_ref)) < 1e-5 * np.ptp(u_ref) + 1e-12
 
 
+def test_parallel_sweep_reproduces_each_speed_run_alone(paper):
+    # The sweep deals speeds round-robin to the threads and advances event-free steps on a
+    # fast path; each speed must still get its own trajectory, the one the recorder
+    # (simulate_impact_train) integrates, impacts included. The two accumulate the grid
+    # times differently (round-off), so non-chaotic speeds are compared, to 1e-9.
+    speeds = [35000.0, 6000.0, 17550.0]  # period-2 impacting orbit, settled mesh, period-4
+    periods, kept = 300, 20
+    pts, modes, impacts = poincare_sweep(paper, speeds, transient_periods=periods - kept, kept_periods=kept)
+    for i, rpm in enumerate(speeds):
+        train = paper.with_speed(rpm)
+        step, n = impact_grid(train)
+        r = simulate_impact_train(train, TimeGrid(step=step, n_samples=periods * n), store_start=(periods - kept + 1) * n,
+                                  store_stride=n)
+        scale = train.half_backlash * np.array([1.0, train.natural_frequencies()[-1]])
+        assert np.max(np.abs(r.states[:, 2:4] - pts[i]) / scale) < 1e-9
+        assert np.array_equal(r.modes, modes[i]) and r.n_impacts == impacts[i]
+    assert impacts[0] > 10 * impacts[1]  # the band impacts all along; the settled mesh only at start-up
+
+
 def _regime(train: ImpactTrain, transient: int, kept: int = 200):
     pts, _, _ = poincare_sweep(train, [train.shaft_speed_rpm], transient_periods=transient, kept_periods=kept)
     lam, _ = largest_lyapunov_exponent(train, transient_periods=transient, periods=kept)
