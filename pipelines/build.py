@@ -44,15 +44,25 @@ from .mcap_io import atomic_write_json, sha256_file
 
 __all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
 
-STAGES = ("simulate", "features", "evaluate")
+STAGES = ("simulate", "features", "evaluate")  # with [recordings]: "import" in place of "simulate"
 LOCK_FILE = "gearcm.lock"
 RUN_LOCK = ".gearcm.run.lock"
 LOCK_FORMAT = "gearcm-lock/1"
 DATASET_DIR, FEATURES_DIR, REPORT_DIR = "dataset", "features", "report"
 
 # The config sections each stage is built from.
-_SECTIONS = {"simulate": ("run", "simulate"), "features": ("features",), "evaluate": ("detect",)}
-_UPSTREAM = {"simulate": (), "features": ("simulate",), "evaluate": ("simulate", "features")}
+_SECTIONS = {"simulate": ("run", "simulate"), "import": ("run", "recordings"), "features": ("features",),
+             "evaluate": ("detect",)}
+
+
+def run_stages(config: Config) -> tuple[str, str, str]:
+    """The stages of a run: the dataset (simulated, or imported with ``[recordings]``),
+    then features and evaluate."""
+    return ("import" if config.recordings is not None else "simulate", "features", "evaluate")
+
+
+def _upstream(stages: tuple[str, ...], stage: str) -> tuple[str, ...]:
+    return stages[: stages.index(stage)]
 
 
 @dataclass
@@ -90,8 +100,24 @@ def stage_sections(config: Config, stage: str) -> dict[str, Any]:
     return {name: values[name] for name in _SECTIONS[stage]}
 
 
-def _external_inputs(config: Config) -> dict[str, str]:
-    """Files a config points at (a torque file), by content."""
+def recordings_index(config: Config, config_path: Path) -> Path:
+    """The ``[recordings]`` index CSV, relative to the config file."""
+    return (config_path.parent / config.recordings.index) if config.recordings else Path()
+
+
+def _external_inputs(config: Config, config_path: Path) -> dict[str, str]:
+    """Files a config points at, by content: a torque file; the index CSV and every
+    recording it lists."""
+    if config.recordings is not None:
+        from .importers import read_index
+
+        index = recordings_index(config, config_path)
+        rows, raw = read_index(index)
+        inputs = {f"index {index.name}": hashlib.sha256(raw).hexdigest()}
+        for _, cells in rows:
+            source = index.parent / cells["file"]
+            inputs[f"recording {cells['file']}"] = sha256_file(source) if source.is_file() else "missing"
+        return inputs
     wind = config.simulate.wind
     if getattr(wind, "path", None):
         path = Path(wind.path)
@@ -139,7 +165,7 @@ def changed_fields(before: dict, after: dict) -> list[str]:
 
 def _output_hashes(out: Path, stage: str) -> dict[str, str]:
     """The files a completed stage produced, relative to ``out``, by SHA-256."""
-    if stage == "simulate":
+    if stage in ("simulate", "import"):
         base = out / DATASET_DIR
         manifest = json.loads((base / "manifest.json").read_text())
         files = {f"{DATASET_DIR}/{e['file']}": e["sha256"] for e in manifest["recordings"]}
@@ -156,6 +182,7 @@ def _output_hashes(out: Path, stage: str) -> dict[str, str]:
 def _main_output(stage: str) -> str:
     return {
         "simulate": f"{DATASET_DIR}/manifest.json",
+        "import": f"{DATASET_DIR}/manifest.json",
         "features": f"{FEATURES_DIR}/features.parquet",
         "evaluate": f"{REPORT_DIR}/report.json",
     }[stage]
@@ -258,12 +285,14 @@ def run_pipeline(
     force: stage names to rerun regardless ("all" for every stage); log: receives one line
     per decision; progress: ``progress(stage)`` returns a context manager yielding a
     ``(done, total, name)`` callback, or None for no progress display."""
-    unknown = [s for s in force if s not in (*STAGES, "all")]
+    unknown = [s for s in force if s not in (*STAGES, "import", "all")]
     if unknown:
-        raise ConfigError(f"--force: unknown stage {unknown[0]!r}; expected one of {', '.join(STAGES)} or all")
-    forced = set(STAGES) if "all" in force else set(force)
+        raise ConfigError(f"--force: unknown stage {unknown[0]!r}; expected one of {', '.join(STAGES)}, import or all")
     config_path = Path(config_path)
     config, raw = load_config(config_path, overrides)
+    stages = run_stages(config)
+    # "simulate" and "import" both name the dataset stage
+    forced = set(stages) if "all" in force else {stages[0] if s in ("simulate", "import") else s for s in force}
     out = Path(out) if out is not None else Path("runs") / config.run.name
     outcome = RunOutcome(out)
     with run_directory_lock(out, wait=wait):
@@ -278,11 +307,11 @@ def run_pipeline(
         atomic_write_json(out / LOCK_FILE, lock)
         artifacts: dict[str, str] = {}
         with open_pool(executor) as pool:
-            for stage in STAGES:
+            for stage in stages:
                 sections = stage_sections(config, stage)
-                inputs = {f"{up} artifact": artifacts[up] for up in _UPSTREAM[stage]}
-                if stage == "simulate":
-                    inputs.update(_external_inputs(config))
+                inputs = {f"{up} artifact": artifacts[up] for up in _upstream(stages, stage)}
+                if stage == stages[0]:
+                    inputs.update(_external_inputs(config, config_path))
                 key = stage_key(stage, sections, inputs)
                 previous = lock["stages"].get(stage)
                 reasons = _reasons(out, stage, previous, key, sections, inputs, forced)
@@ -294,7 +323,7 @@ def run_pipeline(
                 log(f"{stage}: running ({'; '.join(reasons)})")
                 _remove_interrupted_writes(out / _main_output(stage).split("/")[0])
                 started = time.perf_counter()
-                _build_stage(stage, config, raw, out, pool, progress, executor)
+                _build_stage(stage, config, raw, out, pool, progress, executor, config_path)
                 seconds = time.perf_counter() - started
                 outputs = _output_hashes(out, stage)
                 _remove_stale(out, (previous or {}).get("outputs", {}), outputs)
@@ -339,8 +368,16 @@ def _stage_progress(progress, stage):
     return progress(stage) if progress is not None else contextlib.nullcontext(None)
 
 
-def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor) -> None:
-    if stage == "simulate":
+def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor,
+                 config_path: Path) -> None:
+    if stage == "import":
+        from .importers import ImportOptions, import_dataset
+
+        options = ImportOptions(**config.recordings.model_dump(exclude={"index"}))
+        with _stage_progress(progress, stage) as callback:
+            import_dataset(recordings_index(config, config_path), out / DATASET_DIR, options, force=True,
+                           progress=callback)
+    elif stage == "simulate":
         from .simulate_stage import simulate_dataset
 
         with _stage_progress(progress, stage) as callback:

@@ -473,8 +473,29 @@ class DetectSection(_Section):
         return value
 
 
+class RecordingsSection(_Section):
+    """``[recordings]``: real recordings instead of a simulation (docs/import.md). With it,
+    ``gearcm run`` and ``gearcm evaluate`` start with an import stage (``gearcm import``)
+    in place of simulate. index: the index CSV, relative to the config file; the other
+    fields are the options of ``gearcm import``."""
+
+    index: str = Field(min_length=1)
+    file_format: Literal["csv", "wav", "mat", "mcap"] | None = None
+    column: str | None = None
+    time_column: str | None = None
+    sample_rate: float | None = Field(None, gt=0, description="Hz")
+    channel: int | None = Field(None, ge=0)
+    variable: str | None = None
+    topic: str | None = None
+    axis: Literal["x", "y", "z"] | None = None
+    element: int | None = Field(None, ge=0)
+    units: str = "m/s^2"
+    scale: float = 1.0
+
+
 class Config(_Section):
     run: RunSection = RunSection()
+    recordings: RecordingsSection | None = None
     simulate: SimulateSection = SimulateSection()
     features: FeaturesSection = FeaturesSection()
     detect: DetectSection = DetectSection()

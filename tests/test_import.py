@@ -564,3 +564,69 @@ def test_never_overwrites_a_source_file(tmp_path):
     with pytest.raises(DataError, match="would be overwritten by the imported recording"):
         import_dataset(index, tmp_path, ImportOptions(axis="z"))
     assert (tmp_path / "bag.mcap").read_bytes() == before
+
+
+# --------------------------------------------------------------------------- gearcm run / evaluate on recordings
+
+
+RECORDINGS_RUN = """
+[run]
+name = "bench-rig"
+
+[recordings]
+index = "train.csv"
+column = "acc"
+time_column = "time"
+variable = "vib"
+
+[features]
+methods = ["wavelet", "fourier"]
+
+[features.windows]
+delay_revolutions = 2
+extra_samples = 300
+levels = 3
+
+[detect]
+detectors = ["logistic"]
+feature_sets = ["wavelet"]
+protocols = ["grouped_cv"]
+n_boot = 20
+"""
+
+
+def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
+    """[recordings] puts an import stage first; a changed source file re-imports it."""
+    import shutil
+
+    from pipelines.build import read_lock, run_pipeline
+    from pipelines.cli import app
+
+    root = tmp_path / "rig"
+    shutil.copytree(sources["root"] / "raw", root / "raw")
+    shutil.copy(sources["index"]["train"], root / "train.csv")
+    config = root / "rig.toml"
+    config.write_text(RECORDINGS_RUN)
+    out = tmp_path / "run"
+    outcome = run_pipeline(config, out)
+    assert [s.name for s in outcome.stages if s.ran] == ["import", "features", "evaluate"]
+    manifest = json.loads((out / "dataset" / "manifest.json").read_text())
+    by_file = {e["file"]: e["sha256"] for e in sources["manifests"]["train"]["recordings"]}
+    assert {e["file"]: e["sha256"] for e in manifest["recordings"]} == by_file  # same bytes as gearcm import
+    report = json.loads((out / "report" / "report.json").read_text())
+    auc = [m["value"] for m in report["metrics"] if m["fold"] == "all" and m["metric"] == "roc_auc"]
+    assert auc and auc[0] > 0.9
+    # nothing changed: nothing runs; a re-recorded file: import reruns and names it
+    lines: list[str] = []
+    assert not [s for s in run_pipeline(config, out, log=lines.append).stages if s.ran]
+    write_csv(root / "raw" / "run1-cracked.csv", gear_vibration(True, seed=99))
+    lines.clear()
+    outcome = run_pipeline(config, out, log=lines.append)
+    assert [s.name for s in outcome.stages if s.ran][0] == "import"
+    assert any("recording raw/run1-cracked.csv changed" in line for line in lines)
+    assert "import" in read_lock(out)["stages"]
+    # the scheduled evaluation works on them unchanged
+    db = tmp_path / "history.sqlite"
+    result = CliRunner().invoke(app, ["evaluate", str(config), "--out", str(out), "--db", str(db)])
+    assert result.exit_code == 0, result.output
+    assert "history: run 1 appended" in result.output
