@@ -79,6 +79,7 @@ class StageOutcome:
 @dataclass
 class RunOutcome:
     out: Path
+    config: Config
     stages: list[StageOutcome] = field(default_factory=list)
 
     @property
@@ -294,7 +295,7 @@ def run_pipeline(
     # "simulate" and "import" both name the dataset stage
     forced = set(stages) if "all" in force else {stages[0] if s in ("simulate", "import") else s for s in force}
     out = Path(out) if out is not None else Path("runs") / config.run.name
-    outcome = RunOutcome(out)
+    outcome = RunOutcome(out, config)
     with run_directory_lock(out, wait=wait):
         lock = read_lock(out)
         _check_run_directory(out, lock)

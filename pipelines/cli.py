@@ -412,10 +412,10 @@ def _record_history(history, config: Path, overrides, outcome) -> tuple[dict, in
     """Append the run's pooled metrics (report.json) to the history; (report, run id)."""
     import pandas as pd
 
-    from .config import load_config, resolved, section_hash
+    from .config import resolved, section_hash
     from .history import RunProvenance, append_evaluation
 
-    cfg, _ = load_config(config, overrides or ())
+    cfg = outcome.config
     report = json.loads((outcome.out / "report" / "report.json").read_text())
     metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
     provenance = report["provenance"]

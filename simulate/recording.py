@@ -166,17 +166,12 @@ class SensorRecord:
         return {name: CHANNEL_UNITS[name] for name in self.channels}
 
 
-def _decimate(signal: np.ndarray, factor: int) -> np.ndarray:
+def decimate(signal: np.ndarray, factor: int) -> np.ndarray:
     """Anti-aliased decimation of a measured signal: polyphase FIR (Kaiser window), zero
     phase, so output i is aligned with input i*factor."""
     if factor == 1:
         return signal
     return resample_poly(signal, 1, factor)
-
-
-def decimate(signal: np.ndarray, factor: int) -> np.ndarray:
-    """Public name of the anti-aliased decimation of measured channels."""
-    return _decimate(signal, factor)
 
 
 def kept_sensor_window(
@@ -259,15 +254,15 @@ def sensor_record(
     full: dict[str, np.ndarray] = {}
     for name in outputs:
         if name == "acceleration":
-            values = _decimate(response.acceleration * physical.acceleration_scale, decimation)[keep]
+            values = decimate(response.acceleration * physical.acceleration_scale, decimation)[keep]
         elif name == "transmission_error":
             dte = (x + static_transmission_error(groups, response.times)) * physical.length_scale_m
-            values = _decimate(dte, decimation)[keep]
+            values = decimate(dte, decimation)[keep]
         elif name == "mesh_force":
             b = groups.half_backlash
             elastic = np.where(x > b, x - b, 0.0) + np.where(x < -b, x + b, 0.0)
             force = (response.stiffness * elastic + 2 * groups.damping_ratio * response.velocity) * scale_force
-            values = _decimate(force, decimation)[keep]
+            values = decimate(force, decimation)[keep]
         elif name == "torque":
             values = (groups.mean_load + response.external_force[at]) * scale_force * physical.base_radius_driving
         elif name == "mesh_stiffness":
