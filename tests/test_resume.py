@@ -15,45 +15,7 @@ import pytest
 
 from pipelines.build import LOCK_FILE
 
-CONFIG = """
-[run]
-name = "resume"
-seed = 11
-
-[simulate]
-revolutions = 20
-transient_revolutions = 1
-
-[simulate.scenarios]
-severities_percent = [16.0]
-wind = ["steady", "turbulent"]
-
-[simulate.scenarios.internal_settings]
-first = [0.01, 0.004, 0.002]
-second = [0.02, 0.001, 0.009]
-
-[simulate.wind]
-duration = 60.0
-time_step = 0.1
-
-[simulate.sensor]
-sample_rate = 20000.0
-outputs = ["acceleration", "shaft_angle"]
-
-[features]
-methods = ["fourier", "tsa"]
-
-[features.windows]
-delay_revolutions = 3
-extra_samples = 1000
-levels = 3
-
-[detect]
-detectors = ["logistic"]
-feature_sets = ["fourier"]
-protocols = ["grouped_cv"]
-n_boot = 0
-"""
+from test_build import TINY as CONFIG  # the same tiny run as the caching tests
 
 GEARCM = [sys.executable, "-m", "pipelines.cli"]
 
