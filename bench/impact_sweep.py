@@ -65,6 +65,7 @@ def peer_run(train: ImpactTrain, periods: int, rtol: float = 1e-9) -> tuple[floa
 
     t, t_end = 0.0, periods * train.mesh_period
     y, mode, impacts = np.zeros(6), 0, 0
+    stuck_end = 0.0  # end of a chatter sequence's limit (mode +-2)
     while t < t_end:
         if mode == 0:
             ev = [lambda t, y, m=mode: b - y[2], lambda t, y, m=mode: b + y[2]]

@@ -408,15 +408,14 @@ def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, 
                         progress=progress)
 
 
-def _record_history(history, config: Path, overrides, outcome) -> tuple[dict, int]:
-    """Append the run's pooled metrics (report.json) to the history; (report, run id)."""
+def _record_history(history, config: Path, overrides, outcome, report: dict) -> int:
+    """Append the run's pooled metrics (its report.json document) to the history; the run id."""
     import pandas as pd
 
     from .config import resolved, section_hash
     from .history import RunProvenance, append_evaluation
 
     cfg = outcome.config
-    report = json.loads((outcome.out / "report" / "report.json").read_text())
     metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
     provenance = report["provenance"]
     run_id = append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
@@ -428,7 +427,7 @@ def _record_history(history, config: Path, overrides, outcome) -> tuple[dict, in
                  "stages_run": [s.name for s in outcome.stages if s.ran]},
     ))
     _stderr_console().print(f"history: run {run_id} appended to {history.display}", markup=False, highlight=False, soft_wrap=True)
-    return report, run_id
+    return run_id
 
 
 @app.command()
@@ -463,7 +462,7 @@ def run(
         ran = [s.name for s in outcome.stages if s.ran]
         if "evaluate" in ran:  # a new evaluation joins the history (embedded default: SQLite)
             history = history or stack.enter_context(open_history(outcome.out / "history.sqlite"))
-            _record_history(history, config, overrides, outcome)
+            _record_history(history, config, overrides, outcome, report)
     _print_verdict_table(report["summary"], f"{time.perf_counter() - started:.1f} s; "
                          + (f"ran {', '.join(ran)}" if ran else "nothing to rerun"))
     typer.echo(report["verdict"])
@@ -495,7 +494,8 @@ def evaluate(
 
     with open_history(db) as history:  # a bad --db fails before the run, not after it
         outcome = _run_with_log(config, out, overrides, None, executor, address, jobs, wait)
-        report, run_id = _record_history(history, config, overrides, outcome)
+        report = json.loads((outcome.out / "report" / "report.json").read_text())
+        run_id = _record_history(history, config, overrides, outcome, report)
         _print_verdict_table(report["summary"], f"history run {run_id}")
         if fail_on_regression is not None:
             check_regressions(history, run_id, fail_on_regression)

@@ -13,13 +13,16 @@ import math
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from simulate import GearPairGroups, GearPairPhysical, ToothCrack
 
 from .errors import ConfigError
+
+if TYPE_CHECKING:  # simulate.impact loads numba kernels; configs only need it to build a train
+    from simulate.impact import ImpactTrain
 
 
 class _Section(BaseModel):
@@ -501,7 +504,7 @@ class Config(_Section):
     detect: DetectSection = DetectSection()
     dynamics: DynamicsSection = DynamicsSection()
 
-    def impact_train(self, **overrides):
+    def impact_train(self, **overrides) -> "ImpactTrain":
         """The impact-meshing train of ``[simulate.impact]`` (with ``[dynamics]``'s
         restitution, when set), as a simulate.impact.ImpactTrain."""
         if self.simulate.impact is None:

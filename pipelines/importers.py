@@ -57,6 +57,7 @@ import typer
 
 from . import __version__
 from .errors import BatchFailures, ConfigError, DataError
+from .torque_files import first_non_increasing
 from .mcap_io import (
     DatasetFileError,
     Recording,
@@ -244,10 +245,8 @@ def rate_from_times(times: np.ndarray, where: str) -> float:
         raise DataError(f"{where}: {t.size} time stamp(s); need at least 2 to find the sample rate")
     if not np.all(np.isfinite(t)):
         raise DataError(f"{where}: time stamps hold NaN or infinite values")
-    steps = np.diff(t)
-    bad = np.flatnonzero(steps <= 0)
-    if bad.size:
-        i = int(bad[0]) + 1
+    i = first_non_increasing(t)
+    if i is not None:
         raise DataError(
             f"{where}: time stamps must increase strictly, but sample {i} is at {t[i]!r} s after "
             f"{t[i - 1]!r} s; give the sample rate with --sample-rate instead"

@@ -88,16 +88,21 @@ def _parse_number(token: str, path: Path, line_number: int, column: str) -> floa
     return value
 
 
+def first_non_increasing(times: np.ndarray) -> int | None:
+    """Index i of the first time with t[i] <= t[i - 1] (a series that does not increase
+    strictly there), or None."""
+    bad = np.flatnonzero(np.diff(times) <= 0.0)
+    return int(bad[0]) + 1 if bad.size else None
+
+
 def _finish(
     path: Path, time: list[float], torque: list[float], line_numbers: list[int], factor: float
 ) -> tuple[np.ndarray, np.ndarray]:
     if len(time) < 2:
         raise TorqueFileError(f"{path}: expected at least 2 data rows, found {len(time)}")
     t = np.asarray(time, dtype=float)
-    steps = np.diff(t)
-    bad = np.flatnonzero(steps <= 0.0)
-    if bad.size:
-        i = int(bad[0]) + 1
+    i = first_non_increasing(t)
+    if i is not None:
         raise TorqueFileError(
             f"{path}, line {line_numbers[i]}: time must be strictly increasing, "
             f"got {float(t[i])!r} after {float(t[i - 1])!r}"

@@ -404,7 +404,6 @@ def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_ki
             if stuck_end - t_now < hh:
                 hh = max(stuck_end - t_now, 0.0)
         yn, k_end = _rk4(t_now, hh, y, mode, kf0, dkf, fx0, dfx, tk, p)
-        kf_end = kf0 + dkf * (t_now + hh - tk)
         event_kind = -1
         event_side = 0
         lo = 0.0

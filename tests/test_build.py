@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import time
 from pathlib import Path
 
 import pytest
@@ -12,7 +11,7 @@ from typer.testing import CliRunner
 
 from pipelines.build import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
 from pipelines.cli import app
-from pipelines.errors import ConfigError, DataError
+from pipelines.errors import DataError
 from pipelines.executors import ExecutorSpec
 
 runner = CliRunner()
