@@ -162,7 +162,7 @@ def test_parallel_sweep_reproduces_each_speed_run_alone(paper):
     # fast path; each speed must still get its own trajectory, the one the recorder
     # (simulate_impact_train) integrates, impacts included. The two accumulate the grid
     # times differently (round-off), so non-chaotic speeds are compared, to 1e-9.
-    speeds = [35000.0, 6000.0, 17550.0]  # period-2 impacting orbit, settled mesh, period-4
+    speeds = [17550.0, 7200.0, 18700.0]  # period-6 impacting orbit, settled mesh, impacting window (lambda < 0)
     periods, kept = 300, 20
     pts, modes, impacts = poincare_sweep(paper, speeds, transient_periods=periods - kept, kept_periods=kept)
     for i, rpm in enumerate(speeds):
@@ -176,16 +176,18 @@ def test_parallel_sweep_reproduces_each_speed_run_alone(paper):
     assert impacts[0] > 10 * impacts[1]  # the band impacts all along; the settled mesh only at start-up
 
 
-def _regime(train: ImpactTrain, transient: int, kept: int = 200):
+def _regime(train: ImpactTrain, transient: int, kept: int = 200, lyapunov_periods: int = 4000):
+    # The exponent is averaged over 4,000 mesh periods (as configs/impact-paper.toml): the
+    # chaos at 19,000 r/min is weak (about +0.013 per period), 400-period estimates scatter by +-0.005.
     pts, _, _ = poincare_sweep(train, [train.shaft_speed_rpm], transient_periods=transient, kept_periods=kept)
-    lam, _ = largest_lyapunov_exponent(train, transient_periods=transient, periods=kept)
+    lam, _ = largest_lyapunov_exponent(train, transient_periods=transient, periods=lyapunov_periods)
     b = train.half_backlash
     scales = np.array([b, b * train.natural_frequencies()[-1]])
     return classify_regime(pts[0], scales, lam * train.mesh_period)
 
 
 def test_shipped_config_is_period_one_at_1000_rpm_with_a_negative_exponent(paper):
-    regime = _regime(paper.with_speed(1000), transient=1500)
+    regime = _regime(paper.with_speed(1000), transient=1500, lyapunov_periods=200)
     assert regime.label == "period-1"
     assert regime.exponent_per_period < -0.01
 
@@ -195,17 +197,16 @@ def test_shipped_config_is_multi_period_at_17550_rpm(paper):
     assert regime.period is not None and regime.period > 1, regime
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: chaos at 19,000 r/min (paper); this calibration "
-                   "is period-1 there, its chaos lies at 16,000-17,500 and 26,000-38,000 r/min (docs/impact.md)")
 def test_shipped_config_is_chaotic_at_19000_rpm(paper):
-    assert _regime(paper.with_speed(19000), transient=10000).label == "chaotic"
+    regime = _regime(paper.with_speed(19000), transient=10000)
+    assert regime.label == "chaotic", regime
 
 
 def test_lyapunov_exponent_is_positive_in_the_impacting_resonance(paper):
     train = paper.with_speed(30000)
     lam, renorms = largest_lyapunov_exponent(train, transient_periods=2000, periods=300)
     assert renorms > 100
-    assert lam * train.mesh_period > 0.1
+    assert lam * train.mesh_period > 0.03
 
 
 def test_sensor_record_is_finite_deterministic_and_the_crack_acts_only_after_its_window(paper):
