@@ -226,6 +226,9 @@ class LoadStudySection(_Section):
     drive_torques: list[float] = [400.0, 500.0, 600.0]
     drive_fluctuations: list[float] = [4.0, 40.0, 100.0]
     load_fluctuation: float = 4.0
+    # Start-up statistics are averaged over this many initial mesh phases, equally spaced:
+    # the start-up impact sequence is sensitive to where in the mesh cycle the loads come on.
+    mesh_phases: int = Field(8, ge=1)
 
 
 class DynamicsSection(_Section):

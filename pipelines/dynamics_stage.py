@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -200,6 +201,40 @@ def _plot_sweep_figures(out: Path, train: ImpactTrain, speeds, points, wf_speeds
     return ["bifurcation.png", "waterfall.png"]
 
 
+def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int) -> dict:
+    """Start-up statistics of ``train`` from rest, averaged over ``phases`` initial mesh
+    phases phi_m = 2 pi j / phases (the time history of the first is returned for plotting).
+
+    The time to stable meshing is the mean over the phases that reach it (hold: a quarter of
+    the ``mesh_periods`` record), with its standard deviation and the count of those phases.
+    """
+    step, n = _grid(train, dyn)
+    hold = 0.25 * mesh_periods * train.mesh_period
+    runs, first = [], None
+    for phase in 2 * math.pi * np.arange(phases) / phases:
+        t = replace(train, mesh_stiffness_phase=float(phase))
+        r = simulate_impact_train(t, TimeGrid(step=step, n_samples=mesh_periods * n), event_capacity=200_000)
+        s = start_up_statistics(r.event_times, r.event_kinds, r.times[-1], hold)
+        first = r if first is None else first
+        runs.append({"phase_rad": float(phase), "max_penetration_m": float(np.max(r.z) - t.half_backlash),
+                     "time_to_stable_meshing_s": s.time_to_stable,
+                     "impacts_before_stable_meshing": s.impacts_before_stable,
+                     "impacts_before_first_mesh": s.impacts_before_first_mesh})
+    stable = [x for x in runs if x["time_to_stable_meshing_s"] is not None]
+    times = np.array([x["time_to_stable_meshing_s"] for x in stable])
+    return {
+        "max_penetration_m": float(np.mean([x["max_penetration_m"] for x in runs])),
+        "time_to_stable_meshing_s": float(times.mean()) if stable else None,
+        "time_to_stable_meshing_sd_s": float(times.std()) if stable else None,
+        "stable_phases": len(stable),
+        "impacts_before_stable_meshing": float(np.mean([x["impacts_before_stable_meshing"] for x in stable]))
+        if stable else None,
+        "impacts_before_first_mesh": float(np.mean([x["impacts_before_first_mesh"] for x in runs])),
+        "phases": runs,
+        "first_run": first,
+    }
+
+
 def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
     import matplotlib
 
@@ -207,11 +242,9 @@ def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
     import matplotlib.pyplot as plt
 
     study = dyn.load_study
-    base = cfg.impact_train(shaft_speed_rpm=study.speed_rpm)
-    step, n = _grid(base, dyn)
     periods = min(dyn.startup_mesh_periods * 4, dyn.transient_mesh_periods + dyn.kept_mesh_periods)
-    hold = 0.25 * periods * base.mesh_period
-    result: dict = {"speed_rpm": study.speed_rpm, "drive_torque": [], "drive_fluctuation": []}
+    result: dict = {"speed_rpm": study.speed_rpm, "mesh_phases": study.mesh_phases, "drive_torque": [],
+                    "drive_fluctuation": []}
     fig, axes = plt.subplots(2, 1, figsize=(9, 6))
     for key, values, ax in (("drive_torque", study.drive_torques, axes[0]),
                             ("drive_fluctuation", study.drive_fluctuations, axes[1])):
@@ -222,22 +255,17 @@ def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
             else:
                 overrides.update(drive_fluctuation=value)
             train = cfg.impact_train(shaft_speed_rpm=study.speed_rpm, **overrides)
-            r = simulate_impact_train(train, TimeGrid(step=step, n_samples=periods * n), event_capacity=200_000)
-            s = start_up_statistics(r.event_times, r.event_kinds, r.times[-1], hold)
-            result[key].append({
-                "value": value,
-                "max_penetration_m": float(np.max(r.z) - train.half_backlash),
-                "time_to_stable_meshing_s": s.time_to_stable,
-                "impacts_before_stable_meshing": s.impacts_before_stable,
-                "impacts_before_first_mesh": s.impacts_before_first_mesh,
-            })
-            show = r.times <= min(r.times[-1], 4 * (s.time_to_stable or r.times[-1] / 4) + 2e-3)
+            stats = start_up_over_phases(train, dyn, periods, study.mesh_phases)
+            r = stats.pop("first_run")
+            result[key].append({"value": value, **stats})
+            shown = stats["phases"][0]["time_to_stable_meshing_s"]
+            show = r.times <= min(r.times[-1], 4 * (shown or r.times[-1] / 4) + 2e-3)
             ax.plot(r.times[show] * 1e3, r.z[show] / train.half_backlash, lw=0.6, label=f"{key} = {value:g} N m")
         ax.axhline(1.0, color="k", lw=0.5, ls=":")
         ax.set_xlabel("t [ms]")
         ax.set_ylabel("z / b")
         ax.legend(fontsize=7)
-    fig.suptitle(f"start-up at {study.speed_rpm:.0f} r/min")
+    fig.suptitle(f"start-up at {study.speed_rpm:.0f} r/min (mesh phase 0; statistics over {study.mesh_phases} phases)")
     fig.tight_layout()
     _figure(out / "load_study.png", fig)
     plt.close(fig)

@@ -23,7 +23,7 @@ from features.dynamics import (
     start_up_statistics,
 )
 from pipelines.errors import ConfigError
-from pipelines.config import parse_config
+from pipelines.config import load_config, parse_config
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
@@ -119,6 +119,32 @@ def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
     # A larger drive torque presses the teeth deeper (paper, Fig. 11).
     study = on_disk["load_study"]["drive_torque"]
     assert study[1]["max_penetration_m"] > study[0]["max_penetration_m"]
+    phases = on_disk["load_study"]["mesh_phases"]
+    assert phases == 8 and all(len(row["phases"]) == phases for row in study)
+    assert len({row["phase_rad"] for row in study[0]["phases"]}) == phases
+
+
+def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_fluctuation():
+    # Paper, Figs. 11-12 at 7,200 r/min: a larger constant drive torque F1 presses the teeth
+    # deeper and brings stable meshing sooner; the drive fluctuation F3 barely changes the
+    # start-up. Averaged over 8 initial mesh phases (single start-ups scatter by ~1 ms).
+    from pipelines.dynamics_stage import start_up_over_phases
+
+    config = load_config(CONFIG)[0]
+    dyn = config.dynamics
+    periods = dyn.startup_mesh_periods * 4
+
+    def start_up(**loads):
+        train = config.impact_train(shaft_speed_rpm=7200.0, load_fluctuation=4.0, **loads)
+        return start_up_over_phases(train, dyn, periods, 8)
+
+    light, heavy = start_up(drive_torque=400.0, drive_fluctuation=4.0), start_up(drive_torque=1000.0, drive_fluctuation=4.0)
+    fluctuating = start_up(drive_torque=400.0, drive_fluctuation=40.0)
+    assert light["stable_phases"] == heavy["stable_phases"] == fluctuating["stable_phases"] == 8
+    assert heavy["max_penetration_m"] > light["max_penetration_m"]
+    assert heavy["time_to_stable_meshing_s"] < light["time_to_stable_meshing_s"]
+    torque_effect = light["time_to_stable_meshing_s"] - heavy["time_to_stable_meshing_s"]
+    assert abs(fluctuating["time_to_stable_meshing_s"] - light["time_to_stable_meshing_s"]) < torque_effect
 
 
 def test_dynamics_command_refuses_a_gear_pair_config(tmp_path):
