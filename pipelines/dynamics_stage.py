@@ -28,6 +28,7 @@ from features.dynamics import (
 )
 from simulate.impact import (
     EVENT_NAMES,
+    ImpactResponse,
     ImpactTrain,
     impact_grid,
     lyapunov_sweep,
@@ -201,9 +202,9 @@ def _plot_sweep_figures(out: Path, train: ImpactTrain, speeds, points, wf_speeds
     return ["bifurcation.png", "waterfall.png"]
 
 
-def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int) -> dict:
+def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int) -> tuple[dict, ImpactResponse]:
     """Start-up statistics of ``train`` from rest, averaged over ``phases`` initial mesh
-    phases phi_m = 2 pi j / phases (the time history of the first is returned for plotting).
+    phases phi_m = 2 pi j / phases, and the response of the first phase (for plotting).
 
     The time to stable meshing is the mean over the phases that reach it (hold: a quarter of
     the ``mesh_periods`` record), with its standard deviation and the count of those phases.
@@ -231,8 +232,7 @@ def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int
         if stable else None,
         "impacts_before_first_mesh": float(np.mean([x["impacts_before_first_mesh"] for x in runs])),
         "phases": runs,
-        "first_run": first,
-    }
+    }, first
 
 
 def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
@@ -255,8 +255,7 @@ def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
             else:
                 overrides.update(drive_fluctuation=value)
             train = cfg.impact_train(shaft_speed_rpm=study.speed_rpm, **overrides)
-            stats = start_up_over_phases(train, dyn, periods, study.mesh_phases)
-            r = stats.pop("first_run")
+            stats, r = start_up_over_phases(train, dyn, periods, study.mesh_phases)
             result[key].append({"value": value, **stats})
             shown = stats["phases"][0]["time_to_stable_meshing_s"]
             show = r.times <= min(r.times[-1], 4 * (shown or r.times[-1] / 4) + 2e-3)

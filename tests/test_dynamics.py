@@ -136,7 +136,7 @@ def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_flu
 
     def start_up(**loads):
         train = config.impact_train(shaft_speed_rpm=7200.0, load_fluctuation=4.0, **loads)
-        return start_up_over_phases(train, dyn, periods, 8)
+        return start_up_over_phases(train, dyn, periods, 8)[0]
 
     light, heavy = start_up(drive_torque=400.0, drive_fluctuation=4.0), start_up(drive_torque=1000.0, drive_fluctuation=4.0)
     fluctuating = start_up(drive_torque=400.0, drive_fluctuation=40.0)
