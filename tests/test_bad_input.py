@@ -437,16 +437,20 @@ def _table_cases(tiny, folder: Path) -> dict[str, tuple[Path, str]]:
 TABLE_KINDS = ["missing", "text", "truncated", "no-rows"]
 
 
+def _detect_command(command: str, tiny, table: Path, tmp_path: Path) -> list:
+    """The `gearcm detect train|apply|evaluate` arguments that read ``table``."""
+    return {
+        "train": ["detect", "train", table, "-c", tiny["config"], "-o", tmp_path / "m.joblib"],
+        "apply": ["detect", "apply", tiny["model"], table],
+        "evaluate": ["detect", "evaluate", table, "-c", tiny["config"], "-o", tmp_path / "report"],
+    }[command]
+
+
 @pytest.mark.parametrize("kind", TABLE_KINDS)
 @pytest.mark.parametrize("command", ["train", "apply", "evaluate"])
 def test_bad_features_table(tiny, tmp_path, kind, command):
     path, reason = _table_cases(tiny, tmp_path)[kind]
-    args = {
-        "train": ["detect", "train", path, "-c", tiny["config"], "-o", tmp_path / "m.joblib"],
-        "apply": ["detect", "apply", tiny["model"], path],
-        "evaluate": ["detect", "evaluate", path, "-c", tiny["config"], "-o", tmp_path / "report"],
-    }[command]
-    assert_error(*run_cli(*args), 1, path, reason)
+    assert_error(*run_cli(*_detect_command(command, tiny, path, tmp_path)), 1, path, reason)
     assert not (tmp_path / "m.joblib").exists() and not (tmp_path / "report").exists()
 
 
@@ -484,12 +488,7 @@ TABLE_CONTENT_CASES = {
 def test_bad_features_table_content(tiny, tmp_path, case, command):
     change, _, reason = TABLE_CONTENT_CASES[case]
     path = _rewrite_table(tiny["table"], tmp_path / "t.parquet", change)
-    args = {
-        "train": ["detect", "train", path, "-c", tiny["config"], "-o", tmp_path / "m.joblib"],
-        "apply": ["detect", "apply", tiny["model"], path],
-        "evaluate": ["detect", "evaluate", path, "-c", tiny["config"], "-o", tmp_path / "report"],
-    }[command]
-    assert_error(*run_cli(*args), 1, path, reason)
+    assert_error(*run_cli(*_detect_command(command, tiny, path, tmp_path)), 1, path, reason)
     assert not (tmp_path / "m.joblib").exists()
 
 

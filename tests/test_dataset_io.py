@@ -17,6 +17,7 @@ from mcap.records import Schema
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
+from fuzz_inputs import write_foreign_mcap
 from pipelines import mcap_io
 from pipelines.mcap_io import (
     SCHEMA_NAME,
@@ -429,7 +430,7 @@ def write_foreign(path: Path) -> None:
 @pytest.mark.parametrize("fn", [read_recording, describe_recording])
 def test_foreign_mcap(tmp_path: Path, fn) -> None:
     path = tmp_path / "foreign.mcap"
-    write_foreign(path)
+    write_foreign_mcap(path)
     with pytest.raises(DatasetFileError) as ei:
         fn(path)
     assert_file_error(ei, path, "foreign MCAP", "no gearcm channels", "found topics", "/imu", "/odom")
