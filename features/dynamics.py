@@ -113,7 +113,7 @@ def order_frequencies(shaft_frequency: float, teeth: int, max_frequency: float) 
     return {"shaft": shaft, "mesh": mesh}
 
 
-def spectral_peaks(frequencies: np.ndarray, amplitudes: np.ndarray, *, floor_db: float = -40.0) -> np.ndarray:
+def spectral_peaks(amplitudes: np.ndarray, *, floor_db: float = -40.0) -> np.ndarray:
     """Indices of local maxima above ``floor_db`` dB relative to the largest amplitude (DC excluded)."""
     a = np.asarray(amplitudes, dtype=np.float64)
     if a.size < 3:
@@ -123,8 +123,7 @@ def spectral_peaks(frequencies: np.ndarray, amplitudes: np.ndarray, *, floor_db:
         return np.zeros(0, dtype=np.int64)
     floor = top * 10 ** (floor_db / 20)
     inner = (a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > floor)
-    idx = np.flatnonzero(inner) + 1
-    return idx[idx > 0]
+    return np.flatnonzero(inner) + 1
 
 
 def modulation_frequencies(frequencies: np.ndarray, amplitudes: np.ndarray, mesh_frequency: float, *,
@@ -134,7 +133,7 @@ def modulation_frequencies(frequencies: np.ndarray, amplitudes: np.ndarray, mesh
     A response periodic at the mesh period has only mesh harmonics; sub-harmonics,
     shaft-rate sidebands, combination tones and broadband chaos all add peaks here.
     """
-    idx = spectral_peaks(frequencies, amplitudes, floor_db=floor_db)
+    idx = spectral_peaks(amplitudes, floor_db=floor_db)
     f = frequencies[idx]
     df = frequencies[1] - frequencies[0]
     order = np.round(f / mesh_frequency)

@@ -53,7 +53,7 @@ def _grid(train: ImpactTrain, dyn) -> tuple[float, int]:
 
 def _scales(train: ImpactTrain) -> np.ndarray:
     b = max(train.half_backlash, 1e-9)
-    return np.array([b, b * float(train.natural_frequencies()[-1])])
+    return np.array([b, b * train.highest_natural_frequency])
 
 
 def _speed_study(train: ImpactTrain, dyn) -> dict:
@@ -67,15 +67,14 @@ def _speed_study(train: ImpactTrain, dyn) -> dict:
     startup_n = min(dyn.startup_mesh_periods, total) * n
     startup = simulate_impact_train(train, TimeGrid(step=step, n_samples=startup_n), event_capacity=200_000)
     steady = simulate_impact_train(train, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n),
-                                   initial_state=strobe.final_state, initial_mode=strobe.final_mode,
-                                   start_time=strobe.times[-1], event_capacity=10)
+                                   continue_from=strobe, event_capacity=10)
     hold = 0.25 * dyn.kept_mesh_periods * train.mesh_period
     stats = start_up_statistics(strobe.event_times, strobe.event_kinds, strobe.times[-1], hold)
     freqs, amps = amplitude_spectrum(steady.z, 1.0 / step)
     steady_impacts = int(np.sum((strobe.event_kinds == EV_IMPACT)
                                 & (strobe.event_times > dyn.transient_mesh_periods * train.mesh_period)))
     return {
-        "train": train, "step": step, "samples_per_mesh": n, "points": points, "startup": startup,
+        "train": train, "points": points, "startup": startup,
         "steady": steady, "stats": stats, "freqs": freqs, "amps": amps, "steady_impacts": steady_impacts,
         "penetration_max": float(np.max(startup.z) - train.half_backlash),
     }
@@ -106,16 +105,23 @@ def _regime_row(study: dict, exponent: float, dyn) -> dict:
     }
 
 
+def _pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (headless runs), imported on first use."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _figure(path: Path, fig) -> None:
     with atomic_output(path) as fh:
         fig.savefig(fh, format="png", dpi=110)
 
 
 def _plot_speed_figures(out: Path, studies: list[dict], rows: list[dict]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     names = []
     k = len(studies)
@@ -173,10 +179,7 @@ def _plot_speed_figures(out: Path, studies: list[dict], rows: list[dict]) -> lis
 
 
 def _plot_sweep_figures(out: Path, train: ImpactTrain, speeds, points, wf_speeds, wf_grid, wf) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     b = train.half_backlash
     x, y = bifurcation_data(speeds, points[:, :, 0] / b)
@@ -236,10 +239,7 @@ def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int
 
 
 def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     study = dyn.load_study
     periods = min(dyn.startup_mesh_periods * 4, dyn.transient_mesh_periods + dyn.kept_mesh_periods)
@@ -321,9 +321,9 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         base, sweep, transient_periods=dyn.transient_mesh_periods, kept_periods=dyn.kept_mesh_periods,
         min_samples_per_mesh=dyn.min_samples_per_mesh, steps_per_natural_period=dyn.steps_per_natural_period)
     sweep_rows = []
+    scales = _scales(base)  # backlash and mesh-mode frequency: the same at every speed
     for rpm, pts, md, imp in zip(sweep, points, modes, impacts):
-        t = base.with_speed(rpm)
-        period = poincare_period(pts, _scales(t), max_period=dyn.max_period, tolerance=dyn.period_tolerance)
+        period = poincare_period(pts, scales, max_period=dyn.max_period, tolerance=dyn.period_tolerance)
         sweep_rows.append({"speed_rpm": float(rpm), "period": period,
                            "label": f"period-{period}" if period else "aperiodic",
                            "free_fraction": float(np.mean(md == 0)), "impacts": int(imp)})
@@ -340,8 +340,7 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         lead = simulate_impact_train(t, TimeGrid(step=step, n_samples=lead_periods * n),
                                      store_start=n * lead_periods, event_capacity=10)
         window = simulate_impact_train(t, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n),
-                                       initial_state=lead.final_state, initial_mode=lead.final_mode,
-                                       start_time=lead.times[-1], event_capacity=10)
+                                       continue_from=lead, event_capacity=10)
         f, a = amplitude_spectrum(window.z, 1.0 / step)
         spectra_f.append(f)
         spectra_a.append(a)
@@ -372,20 +371,9 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         "event_names": {str(k): v for k, v in EVENT_NAMES.items()},
         "elapsed_s": time.perf_counter() - started,
     }
-    summary = _json_clean(summary)
+    from .report import json_safe  # the report module pulls in pandas; only needed here
+
+    summary = json_safe(summary)
     atomic_write_json(out / SUMMARY, summary)
     tick("summary")
     return summary
-
-
-def _json_clean(value):
-    if isinstance(value, dict):
-        return {str(k): _json_clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_clean(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -219,6 +220,12 @@ class ImpactTrain:
         _, _, stiff = self.stiffness_matrices()
         return np.sort(np.sqrt(np.abs(np.linalg.eigvals(stiff).real)))
 
+    @cached_property
+    def highest_natural_frequency(self) -> float:
+        """The mesh mode's natural frequency, rad/s: sets the step, the chatter threshold and the
+        velocity scale. Independent of the speed; cached (``replace`` makes a fresh instance)."""
+        return float(self.natural_frequencies()[-1])
+
     def groups(self) -> dict[str, float]:
         """The dimensionless groups of the module docstring."""
         return {
@@ -250,10 +257,10 @@ class ImpactTrain:
         p[WF], p[PHF] = self.fluctuation_order * shaft, self.fluctuation_phase
         p[HALF_BACKLASH] = self.half_backlash
         p[RESTITUTION] = self.restitution
-        shortest = 2 * math.pi / float(self.natural_frequencies()[-1])
+        shortest = 2 * math.pi / self.highest_natural_frequency
         p[CHATTER_TAU] = self.chatter_tolerance * shortest
         # Approach speeds below this are arrivals at rest: 1e-12 of the speed scale b w_max.
-        p[GRAZE_SPEED] = 1e-12 * max(self.half_backlash, 1e-9) * float(self.natural_frequencies()[-1])
+        p[GRAZE_SPEED] = 1e-12 * max(self.half_backlash, 1e-9) * self.highest_natural_frequency
         return p
 
 
@@ -297,7 +304,7 @@ def impact_grid(train: ImpactTrain, *, min_samples_per_mesh: int = 32, steps_per
     (Poincaré) samples fall on grid points: N = max(min_samples_per_mesh,
     ceil(T_mesh / (T_min / steps_per_natural_period))), step = T_mesh / N, where T_min is
     the shortest natural period in contact."""
-    shortest = 2 * math.pi / float(train.natural_frequencies()[-1])
+    shortest = 2 * math.pi / train.highest_natural_frequency
     n = max(int(min_samples_per_mesh), math.ceil(train.mesh_period / (shortest / steps_per_natural_period) - 1e-9))
     return train.mesh_period / n, n
 
@@ -326,9 +333,9 @@ class ImpactResponse:
     event_values: np.ndarray
     n_events: int
     n_impacts: int
-    samples_per_mesh: int
     final_state: np.ndarray = field(repr=False)
     final_mode: int = 0
+    final_stuck_end: float = 0.0
 
     @property
     def z(self) -> np.ndarray:
@@ -376,6 +383,7 @@ def simulate_impact_train(
     store_start: int = 1,
     store_stride: int = 1,
     start_time: float = 0.0,
+    continue_from: "ImpactResponse | None" = None,
 ) -> ImpactResponse:
     """Simulate the train on ``grid`` (step in s; samples at k step, k = 1..n).
 
@@ -383,10 +391,19 @@ def simulate_impact_train(
     (the paper's start-up), the loads applied at t = 0. ``drive_torque_extra`` (N m, shape
     (n + 1,), at t = 0 and the grid times) is added to the drive torque, e.g. a turbulent
     torque fluctuation. ``store_start``/``store_stride`` keep grid samples k = store_start,
-    store_start + stride, ... only (long runs).
+    store_start + stride, ... only (long runs). ``continue_from`` continues a previous
+    response from its end: its final state, mode, time and a chatter tail in progress
+    (in place of ``initial_state``, ``initial_mode`` and ``start_time``).
     """
     p = train.packed()
     n = grid.n_samples
+    stuck_end0 = start_time
+    if continue_from is not None:
+        if initial_state is not None or initial_mode is not None or start_time != 0.0:
+            raise ValueError("continue_from replaces initial_state, initial_mode and start_time")
+        initial_state, initial_mode = continue_from.final_state, continue_from.final_mode
+        start_time = float(continue_from.times[-1])
+        stuck_end0 = continue_from.final_stuck_end
     if crack is not None and start_time != 0.0:
         raise ValueError("a cracked run starts at t = 0 (the crack windows are placed from there)")
     kfac = np.ones(1) if crack is None else crack_stiffness_factor(train, crack, grid)
@@ -407,10 +424,11 @@ def simulate_impact_train(
         b = train.half_backlash
         initial_mode = 0 if abs(y0[2]) < b else (1 if y0[2] >= 0 else -1)
     out = integrate_impact_train(
-        p, float(start_time), grid.step, n, int(grid.substeps), y0, int(initial_mode), np.ascontiguousarray(kfac),
+        p, float(start_time), grid.step, n, int(grid.substeps), y0, int(initial_mode), float(stuck_end0),
+        np.ascontiguousarray(kfac),
         np.ascontiguousarray(extra), int(store_start), int(store_stride), int(event_capacity),
     )
-    states, modes, accel, force, ev_t, ev_kind, ev_v, counters, final, mode, _ = out
+    states, modes, accel, force, ev_t, ev_kind, ev_v, counters, final, mode, stuck_end = out
     logged = int(counters[2])
     k_index = np.arange(max(store_start, 1), n + 1, store_stride)[: states.shape[0]]
     times = start_time + k_index * grid.step
@@ -426,8 +444,8 @@ def simulate_impact_train(
     return ImpactResponse(
         times=times, states=states, modes=modes, acceleration=accel, mesh_force=force, stiffness=stiffness,
         drive_torque=torque, event_times=ev_t[:logged], event_kinds=ev_kind[:logged], event_values=ev_v[:logged],
-        n_events=int(counters[0]), n_impacts=int(counters[1]), samples_per_mesh=int(round(train.mesh_period / grid.step)),
-        final_state=final, final_mode=int(mode),
+        n_events=int(counters[0]), n_impacts=int(counters[1]),
+        final_state=final, final_mode=int(mode), final_stuck_end=float(stuck_end),
     )
 
 
@@ -435,7 +453,7 @@ def state_scales(train: ImpactTrain) -> np.ndarray:
     """Scales of (u, u', z, z', w, w') for distances in state space: each displacement by
     its static value (or the half backlash for z), each velocity by that times w_max."""
     static = static_state(train)
-    w_max = float(train.natural_frequencies()[-1])
+    w_max = train.highest_natural_frequency
     length = np.array([abs(static[0]), abs(static[2]) , abs(static[4])])
     length = np.maximum(length, max(train.half_backlash, 1e-9))
     return np.array([length[0], length[0] * w_max, length[1], length[1] * w_max, length[2], length[2] * w_max])

@@ -79,7 +79,7 @@ def _excitation(t, kf, mode, p):
     """
     k = 0.0
     if mode == 1 or mode == -1:
-        k = (p[K0] + p[KW] * math.cos(p[WM] * t + p[PHM])) * kf
+        k = _stiffness(t, kf, p)
     fluct = 0.0
     if p[FINA] != 0.0 or p[FOUTA] != 0.0:
         fluct = math.cos(p[WF] * t + p[PHF])
@@ -202,7 +202,7 @@ def _switching_k(y, kind, side, k, p):
 
 
 @njit(cache=True, inline="always")
-def _switching(t, y, mode, kind, side, kf, p):
+def _switching(t, y, kind, side, kf, p):
     """:func:`_switching_k` at time t (s), the stiffness evaluated there if kind needs it."""
     k = 0.0
     if kind != 0:
@@ -216,7 +216,7 @@ def _switching_after(t, y, mode, kind, side, kf, k_step, p):
     in the meshing modes the step's own stiffness is reused (same time, same value)."""
     if kind != 0 and (mode == 1 or mode == -1):
         return _switching_k(y, kind, side, k_step, p)
-    return _switching(t, y, mode, kind, side, kf, p)
+    return _switching(t, y, kind, side, kf, p)
 
 
 @njit(cache=True)
@@ -253,8 +253,6 @@ def _hermite_dips(f0, d0, f1, d1, h):
 @njit(cache=True)
 def _locate(t, y, mode, kind, side, lo, f_lo, hi, f_hi, kf0, dkf, fx0, dfx, tk, p):
     """Root in (lo, hi] of the switching function along the RK4 map (Illinois regula falsi)."""
-    theta = hi
-    ye, _ = _rk4(t, hi, y, mode, kf0, dkf, fx0, dfx, tk, p)
     which = 0
     for _ in range(80):
         theta = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
@@ -320,8 +318,8 @@ def _free_flight_event(t_now, hh, y, yn, kf0, dkf, fx0, dfx, tk, p):
         overlap = side * y[2] > b
         kind = 2 if overlap else 0
         kf_start = kf0 + dkf * (t_now - tk)
-        f0 = _switching(t_now, y, 0, kind, side, kf_start, p)
-        f1 = _switching(t_now + hh, yn, 0, kind, side, kf_end, p)
+        f0 = _switching(t_now, y, kind, side, kf_start, p)
+        f1 = _switching(t_now + hh, yn, kind, side, kf_end, p)
         if overlap and side * yn[2] <= b:
             continue  # the overlap closed: plain free flight
         cand_hi = hh
@@ -337,7 +335,7 @@ def _free_flight_event(t_now, hh, y, yn, kf0, dkf, fx0, dfx, tk, p):
             if dip < 0.0:
                 continue
             yd, _ = _rk4(t_now, dip, y, 0, kf0, dkf, fx0, dfx, tk, p)
-            f1 = _switching(t_now + dip, yd, 0, kind, side, kf0 + dkf * (t_now + dip - tk), p)
+            f1 = _switching(t_now + dip, yd, kind, side, kf0 + dkf * (t_now + dip - tk), p)
             if f1 >= 0.0:
                 continue
             cand_hi = dip
@@ -365,22 +363,6 @@ def _clean_step(t, h, y, mode, kf0, dkf, fx0, dfx, p):
         elif not (_switching_k(yn, 1, mode, k_end, p) < 0.0):
             return True, yn
     return False, y
-
-
-@njit(cache=True)
-def advance_interval(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_kind, ev_v, counters):
-    """Advance the state over one grid interval [t, t + h], handling every event inside.
-
-    Returns (y, mode, stuck_end) at t + h; ``kf``, ``fx`` as :func:`_advance_events`. Most
-    intervals have no event: the loops of the kernels call :func:`_clean_step` first
-    (inlined, no arrays: passing the event-log arrays per step cost, in reference counting,
-    about as much as the RK4 step itself) and only an interval with a crossing or a chatter
-    tail goes to :func:`_advance_events`.
-    """
-    clean, yn = _clean_step(t, h, y, mode, kf0, dkf, fx0, dfx, p)
-    if clean:
-        return yn, mode, stuck_end
-    return _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_kind, ev_v, counters)
 
 
 @njit(cache=True)
@@ -418,7 +400,7 @@ def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_ki
                 event_kind = 1
                 event_side = mode
                 f_hi = f1
-                f_lo = _switching(t_now, y, mode, 1, mode, kf0 + dkf * (t_now - tk), p)
+                f_lo = _switching(t_now, y, 1, mode, kf0 + dkf * (t_now - tk), p)
         if event_kind < 0:
             y = yn
             done += hh
@@ -512,9 +494,12 @@ def _forcing_at(values, k, default):
 
 
 @njit(cache=True)
-def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, stiffness_factor, drive_force,
-                           store_start, store_stride, event_capacity):
+def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, stuck_end0, stiffness_factor,
+                           drive_force, store_start, store_stride, event_capacity):
     """Integrate from (y0, mode0) at t0 over n_intervals grid intervals of ``step`` seconds.
+
+    ``stuck_end0`` is the end time (s) of a chatter tail in progress (mode +-2), as returned
+    by a previous call; any value <= t0 when the run does not continue a tail.
 
     ``stiffness_factor`` and ``drive_force`` (N, added to F_in) are sampled at the grid times
     t0 + k step, k = 0..n_intervals (shape (n_intervals + 1,)), and interpolated linearly; a
@@ -542,7 +527,7 @@ def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, s
     counters = np.zeros(3, dtype=np.int64)
     y = (y0[0], y0[1], y0[2], y0[3], y0[4], y0[5])
     mode = mode0
-    stuck_end = t0
+    stuck_end = stuck_end0 if mode0 == 2 or mode0 == -2 else t0
     h = step / substeps
     j = 0
     for k in range(n_intervals):

@@ -157,3 +157,10 @@ def test_dynamics_command_refuses_a_gear_pair_config(tmp_path):
     result = CliRunner().invoke(app, ["dynamics", str(config), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "gearcm dynamics studies the impact model" in result.output
     assert "Traceback" not in result.output
+
+
+def test_start_up_statistics_use_the_simulator_event_codes():
+    from simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
+    from features.dynamics import IMPACT, MESH, SEPARATION
+
+    assert (IMPACT, MESH, SEPARATION) == (EV_IMPACT, EV_MESH, EV_SEPARATION)

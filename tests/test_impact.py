@@ -248,3 +248,22 @@ def test_turbulent_torque_series_enters_the_drive_torque(paper):
     assert abs(drive.max() - 1.1 * train.drive_torque) < 0.01 * train.drive_torque
     assert abs(drive.min() - 0.9 * train.drive_torque) < 0.01 * train.drive_torque
     assert np.all(np.isfinite(rec.channels["acceleration"]))
+
+
+def test_a_run_continued_inside_a_chatter_tail_finishes_the_tail(paper):
+    # A response that ends during a chatter tail (mode +-2) carries the tail's end time; a
+    # continuation must hold the constrained motion until then, as the uninterrupted run does.
+    # A long tail (tolerance 0.2 of the shortest period, several steps) makes such an end likely.
+    train = replace(paper.with_speed(17550.0), chatter_tolerance=0.2)
+    step, n = impact_grid(train)
+    total = 60 * n
+    whole = simulate_impact_train(train, TimeGrid(step=step, n_samples=total))
+    in_tail = np.flatnonzero(np.abs(whole.modes[: total - 2 * n]) == 2)
+    assert in_tail.size > 0, "no grid point inside a chatter tail"
+    split = int(in_tail[0]) + 1  # samples k = 1..split, the last one inside the tail
+    first = simulate_impact_train(train, TimeGrid(step=step, n_samples=split))
+    assert abs(first.final_mode) == 2 and first.final_stuck_end > first.times[-1]
+    rest = simulate_impact_train(train, TimeGrid(step=step, n_samples=total - split), continue_from=first)
+    scale = train.half_backlash * np.array([1.0, train.natural_frequencies()[-1]])
+    assert np.array_equal(rest.modes[:n], whole.modes[split:split + n])
+    assert np.max(np.abs(rest.states[:n, 2:4] - whole.states[split:split + n, 2:4]) / scale) < 1e-9
