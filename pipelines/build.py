@@ -25,7 +25,6 @@ with a message naming the directory and the holder.
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import fcntl
 import hashlib
 import json
@@ -40,6 +39,8 @@ from . import __version__
 from .config import Config, load_config, resolved, section_hash
 from .errors import ConfigError, DataError
 from .executors import ExecutorSpec, TaskPool, open_pool
+from .features_stage import read_manifest
+from .history import utc_now
 from .mcap_io import atomic_write_json, sha256_file
 
 __all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
@@ -85,14 +86,6 @@ class RunOutcome:
     @property
     def report(self) -> Path:
         return self.out / REPORT_DIR / "report.html"
-
-    @property
-    def dataset(self) -> Path:
-        return self.out / DATASET_DIR
-
-    @property
-    def features(self) -> Path:
-        return self.out / FEATURES_DIR / "features.parquet"
 
 
 def stage_sections(config: Config, stage: str) -> dict[str, Any]:
@@ -167,10 +160,9 @@ def changed_fields(before: dict, after: dict) -> list[str]:
 def _output_hashes(out: Path, stage: str) -> dict[str, str]:
     """The files a completed stage produced, relative to ``out``, by SHA-256."""
     if stage in ("simulate", "import"):
-        base = out / DATASET_DIR
-        manifest = json.loads((base / "manifest.json").read_text())
+        manifest, manifest_sha = read_manifest(out / DATASET_DIR)
         files = {f"{DATASET_DIR}/{e['file']}": e["sha256"] for e in manifest["recordings"]}
-        files[f"{DATASET_DIR}/manifest.json"] = sha256_file(base / "manifest.json")
+        files[f"{DATASET_DIR}/manifest.json"] = manifest_sha
         return files
     base = out / (FEATURES_DIR if stage == "features" else REPORT_DIR)
     return {
@@ -232,15 +224,11 @@ def run_directory_lock(out: Path, *, wait: bool = False) -> Iterator[None]:
             ) from None
         fh.seek(0)
         fh.truncate()
-        fh.write(f"pid {os.getpid()} since {_now()}\n")
+        fh.write(f"pid {os.getpid()} since {utc_now()}\n")
         fh.flush()
         yield
     finally:
         fh.close()  # closing releases the lock
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
 def _check_run_directory(out: Path, lock: dict) -> None:
@@ -336,7 +324,7 @@ def run_pipeline(
                     "artifact": artifacts[stage],
                     "outputs": outputs,
                     "seconds": round(seconds, 3),
-                    "completed": _now(),
+                    "completed": utc_now(),
                 }
                 atomic_write_json(out / LOCK_FILE, lock)
                 unchanged = previous is not None and previous.get("artifact") == artifacts[stage]
