@@ -563,14 +563,17 @@ def trend(
     detector: str | None = None,
     feature_set: str | None = None,
     protocol: str | None = None,
+    chosen=None,
 ):
     """One metric over the last ``last`` runs of each config name (or of ``config_name``),
     optionally for one detector / feature set / protocol: a DataFrame with
-    :data:`TREND_COLUMNS`, ordered by config name, detector, feature set, protocol, run."""
+    :data:`TREND_COLUMNS`, ordered by config name, detector, feature set, protocol, run.
+    ``chosen``: the :func:`runs` table of those runs when the caller has already read it."""
     from sqlalchemy import select
 
     t = _tables()
-    chosen = runs(history, config_name=config_name, last=last)
+    if chosen is None:
+        chosen = runs(history, config_name=config_name, last=last)
     if chosen.empty:
         import pandas as pd
 
@@ -826,8 +829,7 @@ def history_command(
         if chosen.empty:
             typer.echo(f"{db}: no runs" + (f" of config {config_name!r}" if config_name else ""), err=True)
             return
-        data = trend(history, metric, config_name=config_name, last=last, detector=detector,
-                     feature_set=feature_set, protocol=protocol)
+        data = trend(history, metric, detector=detector, feature_set=feature_set, protocol=protocol, chosen=chosen)
         if data.empty:
             available = stored_metrics(history)
             if metric not in available:
