@@ -529,7 +529,7 @@ def dynamics(
 
 
 app.command("history")(user_errors(history_command))
-app.command("import")(import_command)
+app.command("import")(user_errors(import_command))
 
 
 def main() -> None:

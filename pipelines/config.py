@@ -479,6 +479,13 @@ class DetectSection(_Section):
         return value
 
 
+# importers.ImportOptions' messages start with a gearcm import flag: the RecordingsSection field it sets
+_IMPORT_FLAG_FIELDS = {
+    "--format": "file_format", "--sample-rate": "sample_rate", "--scale": "scale", "--units": "units",
+    "--axis": "axis", "--channel": "channel", "--index": "element",
+}
+
+
 class RecordingsSection(_Section):
     """``[recordings]``: real recordings instead of a simulation (docs/import.md). With it,
     ``gearcm run`` and ``gearcm evaluate`` start with an import stage (``gearcm import``)
@@ -497,6 +504,27 @@ class RecordingsSection(_Section):
     element: int | None = Field(None, ge=0)
     units: str = "m/s^2"
     scale: float = 1.0
+
+    @model_validator(mode="after")
+    def _import_options_valid(self):
+        """The checks of ``gearcm import`` (importers.ImportOptions), as errors naming recordings.<field>."""
+        from pydantic_core import InitErrorDetails, PydanticCustomError
+
+        from .importers import ImportOptions  # lazily: importers imports this module
+
+        try:
+            ImportOptions(**self.model_dump(exclude={"index"}))
+        except (ConfigError, ValueError) as error:
+            flag, _, message = str(error).partition(": ")
+            name = _IMPORT_FLAG_FIELDS.get(flag)
+            if name is None:
+                raise ValueError(str(error)) from None
+            detail = InitErrorDetails(
+                type=PydanticCustomError("value_error", "{message}", {"message": message}),
+                loc=(name,), input=getattr(self, name),
+            )
+            raise ValidationError.from_exception_data(type(self).__name__, [detail]) from None
+        return self
 
 
 class Config(_Section):

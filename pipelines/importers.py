@@ -43,7 +43,6 @@ and the index line. With ``keep_going`` the other rows are imported and
 from __future__ import annotations
 
 import csv
-import functools
 import hashlib
 import json
 import math
@@ -57,14 +56,15 @@ import typer
 
 from . import __version__
 from .errors import BatchFailures, ConfigError, DataError
-from .torque_files import first_non_increasing
+from .config import section_hash
+from .torque_files import first_non_increasing, header_and_delimiter, locate_column, read_text
 from .mcap_io import (
     DatasetFileError,
     Recording,
     Signal,
-    _open_checked,
     _wrap_errors,
     atomic_write_json,
+    open_mcap_reader,
     sha256_file,
     write_recording,
 )
@@ -299,23 +299,16 @@ def _pick_channel(path: Path, data: np.ndarray, channel: int | None, what: str, 
 def _sniff_delimiter(path: Path) -> tuple[str, str]:
     """(delimiter, header line) from the first non-empty line not starting with ``#``."""
     with open(path, encoding="utf-8-sig", errors="replace") as fh:
-        for line in fh:
-            if line.strip() and not line.lstrip().startswith("#"):
-                counts = {d: line.count(d) for d in (",", ";", "\t")}
-                best = max(counts, key=counts.get)
-                return (best if counts[best] else ","), line
-    raise DataError(f"{path}: empty CSV file; expected a header row of column names")
+        header = header_and_delimiter(fh)
+    if header is None:
+        raise DataError(f"{path}: empty CSV file; expected a header row of column names")
+    _index, line, delimiter = header
+    return delimiter, line
 
 
 def _locate(path: Path, names: list[str], wanted: str, role: str) -> str:
     """The header name matching ``wanted`` (exact, then case-insensitive)."""
-    wanted = wanted.strip()
-    if wanted in names:
-        return wanted
-    folded = {n.lower(): n for n in names}
-    if wanted.lower() in folded:
-        return folded[wanted.lower()]
-    raise DataError(f"{path}: {role} column {wanted!r} not found; available columns: {', '.join(names)}")
+    return names[locate_column(names, wanted, role, DataError, path)]
 
 
 def _numbers(path: Path, cells: np.ndarray, column: str) -> np.ndarray:
@@ -499,32 +492,31 @@ def _choose_topic(path: Path, topics: dict[str, str], topic: str | None) -> str:
     return candidates[0]
 
 
-def _decoded_messages(path: Path, topic: str):
-    """(log_time ns, decoded ROS 2 message) of ``topic``, in log-time order."""
+def _ros2_decoders() -> list | None:
+    """The mcap reader decoder factories of ROS 2 messages; None without mcap-ros2-support."""
     try:
         from mcap_ros2.decoder import DecoderFactory
     except ImportError:
-        raise ConfigError("reading ROS 2 MCAP files needs the mcap-ros2-support package (pip install mcap-ros2-support)") from None
-    from mcap.reader import make_reader
+        return None
+    return [DecoderFactory()]
 
-    with _open_checked(path) as fh, _wrap_errors(path, "decoding ROS 2 messages"):
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+
+def _decoded_messages(path: Path, reader, topic: str):
+    """(log_time ns, decoded ROS 2 message) of ``topic``, in log-time order."""
+    with _wrap_errors(path, "decoding ROS 2 messages"):
         return [(message.log_time, decoded) for _s, _c, message, decoded in reader.iter_decoded_messages(topics=[topic])]
 
 
-def _topic_types(path: Path) -> dict[str, str]:
+def _topic_types(path: Path, reader) -> dict[str, str]:
     """topic -> canonical message type, from the MCAP summary."""
-    from mcap.reader import make_reader
-
-    with _open_checked(path) as fh:
-        with _wrap_errors(path, "reading the summary"):
-            summary = make_reader(fh).get_summary()
-        if summary is None:
-            raise DataError(f"{path}: MCAP file without a summary section (unfinished recording; try `mcap recover`)")
-        return {
-            ch.topic: _canonical_type(summary.schemas[ch.schema_id].name) if ch.schema_id in summary.schemas else "(no schema)"
-            for ch in summary.channels.values()
-        }
+    with _wrap_errors(path, "reading the summary"):
+        summary = reader.get_summary()
+    if summary is None:
+        raise DataError(f"{path}: MCAP file without a summary section (unfinished recording; try `mcap recover`)")
+    return {
+        ch.topic: _canonical_type(summary.schemas[ch.schema_id].name) if ch.schema_id in summary.schemas else "(no schema)"
+        for ch in summary.channels.values()
+    }
 
 
 def _imu_signal(path: Path, topic: str, messages: list, axis: str | None, element: int | None, sample_rate: float | None) -> SourceSignal:
@@ -577,11 +569,17 @@ def read_mcap_signal(
     ``topic`` defaults to the bag's only Imu / Float64MultiArray topic.
     """
     path = Path(path)
+    decoders = _ros2_decoders()
     try:
-        types = _topic_types(path)
-        chosen = _choose_topic(path, types, topic)
-        kind = types[chosen]
-        messages = _decoded_messages(path, chosen)
+        with open_mcap_reader(path, decoder_factories=decoders or []) as reader:
+            types = _topic_types(path, reader)
+            chosen = _choose_topic(path, types, topic)
+            kind = types[chosen]
+            if decoders is None:
+                raise ConfigError(
+                    "reading ROS 2 MCAP files needs the mcap-ros2-support package (pip install mcap-ros2-support)"
+                )
+            messages = _decoded_messages(path, reader, chosen)
     except DatasetFileError as error:
         raise DataError(str(error)) from None
     if not messages:
@@ -637,21 +635,17 @@ def read_index(index_csv: str | Path) -> tuple[list[tuple[int, dict[str, str]]],
     no header, repeats a column or lacks a required one (:data:`INDEX_COLUMNS`).
     """
     path = Path(index_csv)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: index CSV not found") from None
-    except OSError as error:
-        raise ConfigError(f"{path}: cannot read the index CSV ({error.strerror})") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
+    text, raw = read_text(path, ConfigError, "index CSV")
+    text_lines = text.splitlines()
+    found = header_and_delimiter(text_lines)
+    if found is None:
         raise ConfigError(f"{path}: empty index CSV; expected a header row with {', '.join(_REQUIRED)}")
-    header_line, header = lines[0]
-    delimiter = max((",", ";", "\t"), key=header.count)
+    header_index, header, delimiter = found
+    header_line = header_index + 1
+    lines = [
+        (n, line) for n, line in enumerate(text_lines[header_index:], header_line)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
     names = [n.strip().lower() for n in next(csv.reader([header], delimiter=delimiter))]
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
@@ -728,8 +722,7 @@ def parse_index_row(index_csv: Path, line: int, cells: dict[str, str]) -> IndexR
 
 def _import_hash(index_sha256: str, options: ImportOptions) -> str:
     """Identity of an import: the index CSV's bytes and the options."""
-    text = json.dumps({"format": IMPORT_FORMAT, "index_sha256": index_sha256, "options": asdict(options)}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return section_hash({"format": IMPORT_FORMAT, "index_sha256": index_sha256, "options": asdict(options)})
 
 
 def recording_metadata(row: IndexRow, signal: SourceSignal, options: ImportOptions, digest: str) -> dict[str, dict[str, str]]:
@@ -854,19 +847,6 @@ def import_dataset(
 # --------------------------------------------------------------------------- command line
 
 
-def _with_user_errors(command):
-    """cli.user_errors around ``command``, looked up at call time (cli imports this module)."""
-
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        from .cli import user_errors
-
-        return user_errors(command)(*args, **kwargs)
-
-    return wrapper
-
-
-@_with_user_errors
 def import_command(
     index: Annotated[Path, typer.Argument(help="Index CSV: one row per recording (file, health, shaft_speed_rpm, teeth_driving, labels...).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for the MCAP files and manifest.json.")],

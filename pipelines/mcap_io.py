@@ -60,6 +60,7 @@ __all__ = [
     "decode_signal_block",
     "describe_recording",
     "encode_signal_block",
+    "open_mcap_reader",
     "read_recording",
     "sha256_file",
     "write_recording",
@@ -640,6 +641,19 @@ class _BoundedReader:
 
     def __getattr__(self, name: str):  # anything else (fileno, closed, ...) is the file's
         return getattr(self._fh, name)
+
+
+@contextmanager
+def open_mcap_reader(path: PathLike, **options: Any) -> Iterator[Any]:
+    """An mcap reader (``make_reader(..., **options)``) of the MCAP file ``path``, for a ``with``.
+
+    The file's magics are checked first, and the reader's reads are bounded by the file
+    size (a corrupt record length gives a truncated-record error, not a huge allocation).
+    The reader's own errors are not translated: wrap its use in ``_wrap_errors``. Raises
+    DatasetFileError when the file cannot be opened or is not a finished MCAP file.
+    """
+    with _open_checked(path) as fh:
+        yield make_reader(_BoundedReader(fh), **options)
 
 
 @contextmanager

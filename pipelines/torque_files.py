@@ -22,7 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TorqueFileError", "read_openfast_out", "read_torque_csv", "torque_unit_factor"]
+__all__ = [
+    "TorqueFileError",
+    "header_and_delimiter",
+    "locate_column",
+    "read_openfast_out",
+    "read_text",
+    "read_torque_csv",
+    "torque_unit_factor",
+]
 
 
 class TorqueFileError(ValueError):
@@ -58,20 +66,59 @@ def torque_unit_factor(unit: str) -> float:
     return _TORQUE_UNITS[key]
 
 
+def read_text(path: Path, error: type[Exception], noun: str = "file") -> tuple[str, bytes]:
+    """The text of ``path`` (UTF-8 with or without BOM, else Latin-1) and its bytes.
+
+    Raises ``error`` with ``"{path}: {noun} not found"`` or
+    ``"{path}: cannot read the {noun} ({reason})"``.
+    """
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{path}: {noun} not found") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {noun} ({exc.strerror})") from None
+    try:
+        return raw.decode("utf-8-sig"), raw
+    except UnicodeDecodeError:
+        return raw.decode("latin-1"), raw
+
+
+def header_and_delimiter(lines: Iterable[str]) -> tuple[int, str, str] | None:
+    """(index, line, delimiter) of the header: the first non-empty line not starting with ``#``.
+
+    The delimiter is whichever of ``,``, ``;`` and tab occurs most often in it (``,`` on a
+    tie, also when none occurs: callers needing one check ``line.count(delimiter)``).
+    None when there is no such line. ``lines`` is consumed only up to the header.
+    """
+    for index, line in enumerate(lines):
+        if line.strip() and not line.lstrip().startswith("#"):
+            return index, line, max((",", ";", "\t"), key=line.count)
+    return None
+
+
+def locate_column(
+    names: list[str], wanted: str, role: str, error: type[Exception], path: str | Path
+) -> int:
+    """Index in ``names`` of ``wanted`` (stripped; exact match first, then case-insensitive).
+
+    Raises ``error`` with ``"{path}: {role} column {wanted!r} not found; available columns: ..."``.
+    """
+    wanted = str(wanted).strip()
+    if wanted in names:
+        return names.index(wanted)
+    folded = [n.lower() for n in names]
+    if wanted.lower() in folded:
+        return folded.index(wanted.lower())
+    raise error(f"{path}: {role} column {wanted!r} not found; available columns: {_available(names)}")
+
+
 def _read_lines(path: Path) -> list[str]:
     if not path.exists():
         raise TorqueFileError(f"{path}: file not found")
     if not path.is_file():
         raise TorqueFileError(f"{path}: not a regular file")
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise TorqueFileError(f"{path}: cannot read the file ({error.strerror})") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return text.splitlines()
+    return read_text(path, TorqueFileError, "file")[0].splitlines()
 
 
 def _parse_number(token: str, path: Path, line_number: int, column: str) -> float:
@@ -244,14 +291,10 @@ def read_torque_csv(
     except ValueError as error:
         raise TorqueFileError(f"{path}: torque_unit: {error}") from None
     lines = _read_lines(path)
-    header_index = next(
-        (i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")),
-        None,
-    )
-    if header_index is None:
+    header = header_and_delimiter(lines)
+    if header is None:
         raise TorqueFileError(f"{path}: empty file; expected a header row of column names")
-    header_line = lines[header_index]
-    delimiter = max((",", ";", "\t"), key=header_line.count)
+    header_index, header_line, delimiter = header
     if header_line.count(delimiter) == 0:
         raise TorqueFileError(
             f"{path}, line {header_index + 1}: expected a header row with at least two "
@@ -259,19 +302,8 @@ def read_torque_csv(
         )
     names = [name.strip() for name in next(csv.reader([header_line], delimiter=delimiter))]
 
-    def locate(wanted: str, role: str) -> int:
-        wanted = str(wanted).strip()
-        if wanted in names:
-            return names.index(wanted)
-        folded = [n.lower() for n in names]
-        if wanted.lower() in folded:
-            return folded.index(wanted.lower())
-        raise TorqueFileError(
-            f"{path}: {role} column {wanted!r} not found; available columns: {_available(names)}"
-        )
-
-    time_index = locate(time_column, "time")
-    torque_index = locate(torque_column, "torque")
+    time_index = locate_column(names, time_column, "time", TorqueFileError, path)
+    torque_index = locate_column(names, torque_column, "torque", TorqueFileError, path)
     needed = max(time_index, torque_index) + 1
 
     time: list[float] = []

@@ -313,7 +313,9 @@ def test_evaluate_runs_on_imported_recordings(feature_tables):
 def test_cli_imports_and_reports_errors_with_exit_codes(sources, tmp_path):
     app = typer.Typer()
     app.callback()(lambda: None)
-    app.command("import")(import_command)
+    from pipelines.cli import user_errors
+
+    app.command("import")(user_errors(import_command))
     runner = CliRunner()
     index = str(sources["index"]["train"])
     ok = runner.invoke(app, ["import", index, "--out", str(tmp_path / "ds"), "--column", "acc", "--time-column", "time", "--variable", "vib"])
@@ -630,3 +632,16 @@ def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
     result = CliRunner().invoke(app, ["evaluate", str(config), "--out", str(out), "--db", str(db)])
     assert result.exit_code == 0, result.output
     assert "history: run 1 appended" in result.output
+
+
+def test_a_recordings_table_is_checked_like_gearcm_import_at_config_load(tmp_path):
+    """[recordings] options gearcm import would refuse are refused when the config loads."""
+    from pipelines.config import load_config
+
+    config = tmp_path / "rig.toml"
+    config.write_text(RECORDINGS_RUN.replace('variable = "vib"', 'variable = "vib"\nunits = "furlongs"'))
+    with pytest.raises(ConfigError, match=r"recordings\.units: unknown unit 'furlongs'"):
+        load_config(config)
+    config.write_text(RECORDINGS_RUN.replace('variable = "vib"', 'variable = "vib"\nscale = 0.0'))
+    with pytest.raises(ConfigError, match=r"recordings\.scale: expected a finite non-zero factor"):
+        load_config(config)
