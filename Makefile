@@ -27,7 +27,7 @@ bench: $(VENV)/.dev
 	$(PY) bench/features.py --paper runs/bench/paper
 	$(PY) bench/pipeline.py
 	$(PY) bench/impact_sweep.py
-	$(PY) bench/fuzz.py --examples 1000
+	$(PY) -m bench.fuzz --examples 1000
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -70,8 +70,7 @@ def _rss_mb() -> float:
 
 
 def child_ours(args) -> dict:
-    sys.path.insert(0, str(ROOT))
-    from features.mrdmd import MrDMDParams, mrdmd
+    from gearcm.features.mrdmd import MrDMDParams, mrdmd
 
     s = gear_signal(args.m)
     nf = None if args.nf == "none" else float(args.nf)

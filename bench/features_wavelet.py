@@ -25,13 +25,11 @@ from pathlib import Path
 import numpy as np
 import pywt
 
-# bench/features.py would shadow the features package: put the project root first.
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:] = [str(ROOT)] + [p for p in sys.path if Path(p or os.getcwd()).resolve() != ROOT / "bench"]
 
-from features.hankel import delay_embedding  # noqa: E402
-from features.levels import level_features
-from features.wavelet import (
+from gearcm.features.hankel import delay_embedding  # noqa: E402
+from gearcm.features.levels import level_features
+from gearcm.features.wavelet import (
     WaveletParams,
     _mra_rows,
     embedded_wavelet_components,

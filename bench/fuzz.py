@@ -1,7 +1,9 @@
 """Long fuzz runs of the config parser and the MCAP and CSV readers (issue 7, item 5).
 
-    python bench/fuzz.py --examples 5000              # every target, 5000 inputs each
-    python bench/fuzz.py --examples 20000 --target mcap-mutations --seed 3
+    python -m bench.fuzz --examples 5000              # every target, 5000 inputs each
+    python -m bench.fuzz --examples 20000 --target mcap-mutations --seed 3
+
+Run it as a module from the repository root, so that ``tests.fuzz_inputs`` imports.
 
 Runs each target of tests/fuzz_inputs.py (the strategies and checks of tests/test_fuzz.py)
 with hypothesis for N inputs and, unlike the test, keeps going after a failure: it prints,
@@ -20,15 +22,11 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
-# bench/simulate.py would shadow the simulate package: drop this directory, add tests/.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
-sys.path.insert(0, str(_HERE.parent / "tests"))
 
 from hypothesis import HealthCheck, given, seed as hypothesis_seed, settings  # noqa: E402
 from hypothesis.errors import HypothesisWarning  # noqa: E402
 
-from fuzz_inputs import TARGETS, Unexpected, importer_readers, target_strategy  # noqa: E402
+from tests.fuzz_inputs import TARGETS, Unexpected, importer_readers, target_strategy  # noqa: E402
 
 
 def fuzz(name: str, examples: int, workdir: Path, seed: int | None,

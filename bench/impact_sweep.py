@@ -22,19 +22,16 @@ import sys
 import time
 from pathlib import Path
 
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or os.getcwd()).resolve() != _HERE]
-sys.path.insert(0, str(_HERE.parent))
 
 import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from pipelines.config import load_config  # noqa: E402
-from simulate.impact import ImpactTrain, impact_grid, poincare_sweep, simulate_impact_train  # noqa: E402
-from simulate.impact_core import CHATTER_TAU  # noqa: E402
-from simulate.params import TimeGrid  # noqa: E402
+from gearcm.pipelines.config import load_config  # noqa: E402
+from gearcm.simulate.impact import ImpactTrain, impact_grid, poincare_sweep, simulate_impact_train  # noqa: E402
+from gearcm.simulate.impact_core import CHATTER_TAU  # noqa: E402
+from gearcm.simulate.params import TimeGrid  # noqa: E402
 
-CONFIG = _HERE.parent / "configs" / "impact-paper.toml"
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
 
 def peer_run(train: ImpactTrain, periods: int, rtol: float = 1e-9) -> tuple[float, int]:

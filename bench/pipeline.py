@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-GEARCM = [sys.executable, "-m", "pipelines.cli"]
+GEARCM = [sys.executable, "-m", "gearcm.pipelines.cli"]
 
 QUICK = """
 extends = "{paper}"

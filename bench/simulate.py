@@ -34,22 +34,17 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-# This file is bench/simulate.py: run as a script, its directory comes first on sys.path and
-# ``import simulate`` would import this file instead of the package. Use the repository root.
-_HERE = Path(__file__).resolve().parent
-ROOT = _HERE.parent
-sys.path[:] = [p for p in sys.path if Path(p or os.getcwd()).resolve() != _HERE]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[1]
 
 import numpy as np  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from pipelines.config import load_config  # noqa: E402
-from pipelines.simulate_stage import plan_recordings  # noqa: E402
-from simulate import integrate_gear_pair, sensor_grid, simulate_gear_pair  # noqa: E402
-from simulate.params import TimeGrid  # noqa: E402
+from gearcm.pipelines.config import load_config  # noqa: E402
+from gearcm.pipelines.simulate_stage import plan_recordings  # noqa: E402
+from gearcm.simulate import integrate_gear_pair, sensor_grid, simulate_gear_pair  # noqa: E402
+from gearcm.simulate.params import TimeGrid  # noqa: E402
 
 REFERENCE_CONFIG = ROOT / "configs" / "reference-workflow.toml"
 PAPER_CONFIG = ROOT / "configs" / "paper.toml"
@@ -565,7 +560,7 @@ def wind_available() -> tuple[bool, str]:
     if not (ROOT / "simulate" / "wind.py").exists():
         return False, "simulate/wind.py is missing"
     try:
-        module = importlib.import_module("simulate.wind")
+        module = importlib.import_module("gearcm.simulate.wind")
         getattr(module, "turbulent_hss_torque")
     except Exception as error:  # noqa: BLE001 - any failure means the turbulent runs cannot go
         return False, f"simulate.wind does not import: {type(error).__name__}: {error}"

@@ -17,12 +17,12 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from simulate import GearPairGroups, GearPairPhysical, ToothCrack
+from gearcm.simulate import GearPairGroups, GearPairPhysical, ToothCrack
 
 from .errors import ConfigError
 
 if TYPE_CHECKING:  # simulate.impact loads numba kernels; configs only need it to build a train
-    from simulate.impact import ImpactTrain
+    from gearcm.simulate.impact import ImpactTrain
 
 
 class _Section(BaseModel):
@@ -216,7 +216,7 @@ class ImpactSection(_Section):
         return self
 
     def train(self, **overrides) -> ImpactTrain:
-        from simulate.impact import ImpactTrain
+        from gearcm.simulate.impact import ImpactTrain
 
         return ImpactTrain(**{**self.model_dump(), **overrides})
 
@@ -349,7 +349,7 @@ class WindowsSection(_Section):
         return self
 
     def spec(self):
-        from features.windows import WindowSpec
+        from gearcm.features.windows import WindowSpec
 
         if self.extra_seconds is not None:
             extra = {"extra_samples": None, "extra_seconds": self.extra_seconds}
@@ -417,7 +417,7 @@ DEFAULT_FEATURE_SETS = ["mrdmd", "wavelet", "fourier", "tsa", "emd"]
 
 
 def _default_protocols() -> list[str]:
-    from detect.evaluation import PROTOCOLS
+    from gearcm.detect.evaluation import PROTOCOLS
 
     return list(PROTOCOLS)
 
@@ -436,7 +436,7 @@ class DetectSection(_Section):
     @field_validator("detectors")
     @classmethod
     def _known_detectors(cls, value: list[str]) -> list[str]:
-        from detect.detectors import DETECTORS
+        from gearcm.detect.detectors import DETECTORS
 
         if not value:
             raise ValueError("give at least one detector")
@@ -450,7 +450,7 @@ class DetectSection(_Section):
     @field_validator("feature_sets")
     @classmethod
     def _known_sets(cls, value: list[str]) -> list[str]:
-        from detect.features import METHOD_PREFIXES
+        from gearcm.detect.features import METHOD_PREFIXES
 
         if not value:
             raise ValueError("give at least one feature set")
@@ -469,7 +469,7 @@ class DetectSection(_Section):
     @field_validator("protocols")
     @classmethod
     def _known_protocols(cls, value: list[str]) -> list[str]:
-        from detect.evaluation import PROTOCOLS
+        from gearcm.detect.evaluation import PROTOCOLS
 
         if not value:
             raise ValueError("give at least one protocol")

@@ -74,7 +74,7 @@ def detector_params(name: str, section: DetectSection, columns: list[str] | None
     """Parameters of detector ``name`` taken from the section: the false-alarm rate of the
     novelty and threshold detectors, and the threshold detector's feature (when it is one of
     ``columns``; otherwise the feature is chosen on the training data)."""
-    from detect.detectors import DETECTORS
+    from gearcm.detect.detectors import DETECTORS
 
     valid = DETECTORS[name]().get_params()
     params: dict[str, Any] = {}
@@ -86,7 +86,7 @@ def detector_params(name: str, section: DetectSection, columns: list[str] | None
 
 
 def _labels(frame, path):
-    from detect.groups import cracked_labels, physical_groups
+    from gearcm.detect.groups import cracked_labels, physical_groups
 
     try:
         y = cracked_labels(frame)
@@ -96,7 +96,7 @@ def _labels(frame, path):
 
 
 def _columns(frame, feature_set: str, path) -> list[str]:
-    from detect.features import resolve_feature_set
+    from gearcm.detect.features import resolve_feature_set
 
     try:
         columns = resolve_feature_set(frame, feature_set)
@@ -122,8 +122,8 @@ def train_model(
     fitted detector)."""
     import joblib
 
-    from detect.detectors import DETECTORS, make_detector
-    from detect.features import select
+    from gearcm.detect.detectors import DETECTORS, make_detector
+    from gearcm.detect.features import select
 
     if detector not in DETECTORS:
         raise ConfigError(f"--detector: unknown detector {detector!r}; expected one of {sorted(DETECTORS)}")
@@ -237,8 +237,8 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
     """
     import pandas as pd
 
-    from detect.detectors import aggregate_by_recording
-    from detect.features import select
+    from gearcm.detect.detectors import aggregate_by_recording
+    from gearcm.detect.features import select
 
     bundle = load_model(model_path)
     frame, provenance = read_table(features_path)
@@ -286,7 +286,7 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
 
 
 def _usable_protocols(frame, protocols, y, groups) -> tuple[list[str], list[dict]]:
-    from detect.evaluation import protocol_folds
+    from gearcm.detect.evaluation import protocol_folds
 
     usable, skipped = [], []
     for protocol in protocols:
@@ -308,8 +308,8 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
     it)."""
     import pandas as pd
 
-    from detect.evaluation import DetectorSpec, EvaluationParams, EvaluationResult, evaluate
-    from detect.features import resolve_feature_set
+    from gearcm.detect.evaluation import DetectorSpec, EvaluationParams, EvaluationResult, evaluate
+    from gearcm.detect.features import resolve_feature_set
 
     if frame is None:
         frame, _ = read_table(features_path)

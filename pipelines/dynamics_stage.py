@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from features.dynamics import (
+from gearcm.features.dynamics import (
     amplitude_spectrum,
     bifurcation_data,
     classify_regime,
@@ -26,7 +26,7 @@ from features.dynamics import (
     start_up_statistics,
     waterfall,
 )
-from simulate.impact import (
+from gearcm.simulate.impact import (
     EVENT_NAMES,
     ImpactResponse,
     ImpactTrain,
@@ -35,8 +35,8 @@ from simulate.impact import (
     poincare_sweep,
     simulate_impact_train,
 )
-from simulate.impact_core import EV_IMPACT
-from simulate.params import TimeGrid
+from gearcm.simulate.impact_core import EV_IMPACT
+from gearcm.simulate.params import TimeGrid
 
 from .config import Config, load_config, parse_config
 from .errors import ConfigError

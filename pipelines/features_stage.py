@@ -156,7 +156,7 @@ class WindowFeatures:
     """
 
     def __init__(self, section: FeaturesSection, sample_rate: float, shaft_frequency: float, teeth: int):
-        from features.windows import window_size
+        from gearcm.features.windows import window_size
 
         self.section = section
         self.sample_rate = sample_rate
@@ -172,7 +172,7 @@ class WindowFeatures:
         self._wavelet_plan = None
 
     def _check_levels(self) -> None:
-        from features.wavelet import WaveletParams, max_levels
+        from gearcm.features.wavelet import WaveletParams, max_levels
 
         params = WaveletParams(self.section.wavelet.wavelet, self.section.wavelet.mode, self.spec.levels)
         limit = max_levels(self.length - self.delay + 1, params)
@@ -184,7 +184,7 @@ class WindowFeatures:
 
     def compute(self, window: np.ndarray, shaft_angle: np.ndarray | None) -> tuple[dict[str, float], dict[str, np.ndarray]]:
         """Features of one window (m,) and, per decomposition, its components (L, m)."""
-        from features.levels import level_features
+        from gearcm.features.levels import level_features
 
         s = self.section
         values: dict[str, float] = {}
@@ -197,7 +197,7 @@ class WindowFeatures:
             delay=self.delay,
         )
         if "mrdmd" in s.methods:
-            from features.mrdmd import MrDMDParams, mrdmd
+            from gearcm.features.mrdmd import MrDMDParams, mrdmd
 
             params = MrDMDParams(
                 levels=self.spec.levels,
@@ -212,7 +212,7 @@ class WindowFeatures:
             for lv in result.levels:
                 values[f"mrdmd.{lv.level}.n_modes"] = float(lv.frequency.size)
         if "wavelet" in s.methods:
-            from features.wavelet import WaveletParams, embedded_wavelet_components, plan_embedded_wavelet
+            from gearcm.features.wavelet import WaveletParams, embedded_wavelet_components, plan_embedded_wavelet
 
             params = WaveletParams(s.wavelet.wavelet, s.wavelet.mode, self.spec.levels)
             if self._wavelet_plan is None:
@@ -222,12 +222,12 @@ class WindowFeatures:
             components["wavelet"] = stack
             values.update(level_features(stack, method="wavelet", last_label="approx", **common))
         if "fourier" in s.methods:
-            from features.spectral import fourier_features
+            from gearcm.features.spectral import fourier_features
 
             values.update(fourier_features(window, self.sample_rate, self.shaft_frequency, self.teeth))
         if "tsa" in s.methods and shaft_angle is not None:
-            from features.indicators import gear_condition_indicators
-            from features.tsa import OrderFilter, TSAParams, time_synchronous_average
+            from gearcm.features.indicators import gear_condition_indicators
+            from gearcm.features.tsa import OrderFilter, TSAParams, time_synchronous_average
 
             tsa = time_synchronous_average(
                 window,
@@ -240,7 +240,7 @@ class WindowFeatures:
             )
             values.update(gear_condition_indicators(tsa.average, order_filter))
         if "emd" in s.methods:
-            from features.emd import EMDParams, emd_features
+            from gearcm.features.emd import EMDParams, emd_features
 
             values.update(emd_features(window, self.sample_rate, EMDParams(max_imfs=s.emd.max_imfs)))
         return values, components
@@ -266,7 +266,7 @@ def recording_features_or_failure(item: RecordingInput, section: FeaturesSection
 
 
 def _recording_features(item: RecordingInput, section: FeaturesSection, components_dir: str | None):
-    from features.windows import tile_windows
+    from gearcm.features.windows import tile_windows
 
     try:
         recording = read_recording(item.path)

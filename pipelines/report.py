@@ -464,9 +464,9 @@ def _fig_components(base, healthy, cracked, provenance, components_dir=None):
 
 
 def _separating(frame, k: int = 4) -> list[tuple[str, float]]:
-    from detect.features import feature_columns
-    from detect.groups import cracked_labels
-    from detect.metrics import roc_auc
+    from gearcm.detect.features import feature_columns
+    from gearcm.detect.groups import cracked_labels
+    from gearcm.detect.metrics import roc_auc
 
     y = cracked_labels(frame)
     out = []
@@ -483,7 +483,7 @@ def _separating(frame, k: int = 4) -> list[tuple[str, float]]:
 def _fig_distributions(frame):
     import matplotlib.pyplot as plt
 
-    from detect.groups import cracked_labels
+    from gearcm.detect.groups import cracked_labels
 
     top = _separating(frame)
     if not top:
@@ -552,8 +552,8 @@ def _fig_roc(result, summary):
 def _fig_by(result, summary, column: str, frame, xlabel: str):
     import matplotlib.pyplot as plt
 
-    from detect.evaluation import metric_by
-    from detect.metrics import BootstrapParams
+    from gearcm.detect.evaluation import metric_by
+    from gearcm.detect.metrics import BootstrapParams
 
     best = summary["best"]
     if best is None:

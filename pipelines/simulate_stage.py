@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from simulate import (
+from gearcm.simulate import (
     GearPairPhysical,
     SimulationDiverged,
     ToothCrack,
@@ -27,7 +27,7 @@ from simulate import (
     wind_force,
 )
 
-from simulate.impact import ImpactTrain, impact_sensor_record
+from gearcm.simulate.impact import ImpactTrain, impact_sensor_record
 
 from . import __version__
 from .config import Config, SimulateSection, config_hash, resolved
@@ -146,7 +146,7 @@ def torque_series(sim: SimulateSection, seed: int) -> tuple[np.ndarray, np.ndarr
     """The turbulent high-speed-shaft torque (time s, torque N m) of one realisation."""
     w = sim.wind
     if w.source == "kaimal":
-        from simulate.wind import turbulent_hss_torque
+        from gearcm.simulate.wind import turbulent_hss_torque
 
         series = turbulent_hss_torque(w.mean_speed, w.turbulence_class, w.duration, w.time_step, seed)
         return series.time, series.hss_torque

@@ -16,8 +16,8 @@ from typing import Callable
 import numpy as np
 from typer.testing import CliRunner
 
-from pipelines.cli import app
-from pipelines.mcap_io import (
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.mcap_io import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
     SCHEMA_NAME,
@@ -93,8 +93,8 @@ def run_cli(*args) -> tuple[int, str, BaseException | None]:
 
 def make_dataset(root: Path) -> tuple[Path, Path]:
     """Write TINY_CONFIG to root/run.toml and simulate it into root/dataset."""
-    from pipelines.config import load_config
-    from pipelines.simulate_stage import simulate_dataset
+    from gearcm.pipelines.config import load_config
+    from gearcm.pipelines.simulate_stage import simulate_dataset
 
     root.mkdir(parents=True, exist_ok=True)
     config = root / "run.toml"
@@ -356,7 +356,7 @@ def section_strategy(model, depth: int = 0):
 
 
 def config_strategy():
-    from pipelines.config import Config
+    from gearcm.pipelines.config import Config
 
     return section_strategy(Config)
 
@@ -374,9 +374,9 @@ def _config_floats_finite(value) -> bool:
 def check_config_mapping(data: dict, workdir: Path | None = None) -> str:
     """parse_config raises only ConfigError; a valid config round-trips through resolved()
     (same hash) and plans its recordings (what `config validate` does) without a crash."""
-    from pipelines.config import config_hash, parse_config, resolved, section_hash
-    from pipelines.errors import ConfigError
-    from pipelines.simulate_stage import plan_recordings
+    from gearcm.pipelines.config import config_hash, parse_config, resolved, section_hash
+    from gearcm.pipelines.errors import ConfigError
+    from gearcm.pipelines.simulate_stage import plan_recordings
 
     try:
         config = parse_config(data, "fuzz.toml")
@@ -425,8 +425,8 @@ def toml_text_strategy():
 
 
 def check_config_text(text: str, workdir: Path) -> str:
-    from pipelines.config import load_config
-    from pipelines.errors import ConfigError
+    from gearcm.pipelines.config import load_config
+    from gearcm.pipelines.errors import ConfigError
 
     path = workdir / "fuzz.toml"
     path.write_bytes(text.encode("utf-8", "surrogatepass"))  # lone surrogates: not UTF-8
@@ -496,7 +496,7 @@ def mutate(data: bytes, edits) -> bytes:
 
 def check_mcap_bytes(data: bytes, workdir: Path) -> str:
     """read_recording and describe_recording return or raise DatasetFileError naming the file."""
-    from pipelines.mcap_io import DatasetFileError, describe_recording
+    from gearcm.pipelines.mcap_io import DatasetFileError, describe_recording
 
     path = workdir / "fuzz.mcap"
     path.write_bytes(data)
@@ -585,7 +585,7 @@ def csv_text_strategy():
 
 def check_torque_text(text: str, workdir: Path) -> str:
     """read_torque_csv / read_openfast_out return a valid series or raise TorqueFileError."""
-    from pipelines.torque_files import TorqueFileError, read_openfast_out, read_torque_csv
+    from gearcm.pipelines.torque_files import TorqueFileError, read_openfast_out, read_torque_csv
 
     path = workdir / "torque.csv"
     path.write_bytes(text.encode("utf-8", "surrogatepass"))
@@ -614,7 +614,7 @@ def check_torque_text(text: str, workdir: Path) -> str:
 def importer_readers():
     """(name, call(path)) of the text readers of pipelines.importers, when that module exists."""
     try:
-        from pipelines import importers
+        from gearcm.pipelines import importers
     except ImportError:
         return None, []
     calls = {
@@ -627,7 +627,7 @@ def importer_readers():
 
 def check_importers_text(text: str, workdir: Path) -> str:
     """Every importer text reader on random text returns or raises one of the project's errors."""
-    from pipelines.errors import GearcmError
+    from gearcm.pipelines.errors import GearcmError
 
     module, readers = importer_readers()
     path = workdir / "import.csv"

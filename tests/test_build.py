@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipelines.build import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
-from pipelines.cli import app
-from pipelines.errors import DataError
-from pipelines.executors import ExecutorSpec
+from gearcm.pipelines.build import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.errors import DataError
+from gearcm.pipelines.executors import ExecutorSpec
 
 runner = CliRunner()
 
@@ -238,7 +238,7 @@ def test_cli_run_prints_the_report_path_and_a_verdict_table(built, tiny):
 
 
 def test_cli_run_records_each_new_evaluation_in_the_run_history(tiny, tmp_path):
-    from pipelines.history import open_history, runs
+    from gearcm.pipelines.history import open_history, runs
 
     out = tmp_path / "run"
     for args in ([], [], ["--set", "detect.n_boot=3"]):
@@ -278,7 +278,7 @@ def test_evaluate_with_a_bad_database_fails_before_running(tiny, tmp_path):
 
 
 def test_changed_fields_names_leaves_and_list_items():
-    from pipelines.build import changed_fields
+    from gearcm.pipelines.build import changed_fields
 
     before = {"detect": {"n_boot": 10, "feature_sets": ["mrdmd", "wavelet"], "seed": 0}}
     after = {"detect": {"n_boot": 20, "feature_sets": ["mrdmd", "fourier"], "seed": 0}}
@@ -326,7 +326,7 @@ n_boot = 0
 
 
 def test_impact_model_recordings_flow_through_the_same_pipeline(tmp_path):
-    from pipelines.mcap_io import read_recording
+    from gearcm.pipelines.mcap_io import read_recording
 
     root = Path(__file__).resolve().parents[1]
     config = tmp_path / "impact.toml"

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipelines.config import apply_overrides, load_config, parse_override
-from pipelines.errors import ConfigError
-from pipelines.mcap_io import read_recording
-from pipelines.simulate_stage import plan_recordings, simulate_dataset
+from gearcm.pipelines.config import apply_overrides, load_config, parse_override
+from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.mcap_io import read_recording
+from gearcm.pipelines.simulate_stage import plan_recordings, simulate_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -140,7 +140,7 @@ def test_snr_variants_carry_noise_of_the_stated_power(tmp_path):
 def test_config_show_and_validate_take_set_overrides():
     from typer.testing import CliRunner
 
-    from pipelines.cli import app
+    from gearcm.pipelines.cli import app
 
     runner = CliRunner()
     paper = str(ROOT / "configs" / "paper.toml")

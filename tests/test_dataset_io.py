@@ -18,8 +18,8 @@ from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
 from fuzz_inputs import write_foreign_mcap
-from pipelines import mcap_io
-from pipelines.mcap_io import (
+from gearcm.pipelines import mcap_io
+from gearcm.pipelines.mcap_io import (
     SCHEMA_NAME,
     SIGNAL_BLOCK_DEFINITION,
     DatasetFileError,

@@ -11,7 +11,7 @@ import pytest
 from sklearn.base import clone
 from sklearn.metrics import roc_auc_score
 
-from detect.detectors import (
+from gearcm.detect.detectors import (
     DETECTORS,
     ThresholdDetector,
     aggregate_by_recording,

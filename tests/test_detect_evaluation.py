@@ -12,8 +12,8 @@ import pytest
 from sklearn.metrics import roc_auc_score
 from sklearn.model_selection import GroupKFold
 
-import detect
-from detect.evaluation import (
+import gearcm.detect as detect
+from gearcm.detect.evaluation import (
     PROTOCOLS,
     DetectorSpec,
     evaluate,
@@ -22,9 +22,9 @@ from detect.evaluation import (
     metric_by,
     protocol_folds,
 )
-from detect.features import feature_columns
-from detect.groups import check_no_leakage, deduplicate_twins, physical_groups, twin_groups
-from detect.synthetic import SyntheticParams, synthetic_features
+from gearcm.detect.features import feature_columns
+from gearcm.detect.groups import check_no_leakage, deduplicate_twins, physical_groups, twin_groups
+from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 
 METHODS = ("mrdmd", "wavelet", "fourier", "gcm", "emd")
 ALL = [
@@ -293,9 +293,9 @@ def test_detect_is_a_pure_library():
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
-                names = {a.name.split(".")[0] for a in node.names}
+                names = {a.name.removeprefix("gearcm.").split(".")[0] for a in node.names}
             elif isinstance(node, ast.ImportFrom):
-                names = {(node.module or "").split(".")[0]} if node.level == 0 else set()
+                names = {(node.module or "").removeprefix("gearcm.").split(".")[0]} if node.level == 0 else set()
             else:
                 names = set()
             assert not names & {"pipelines", "matplotlib", "pathlib", "os", "io"}, (path.name, names)

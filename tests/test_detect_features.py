@@ -6,15 +6,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from detect.features import feature_columns, feature_sets, resolve_feature_set, select
-from detect.groups import (
+from gearcm.detect.features import feature_columns, feature_sets, resolve_feature_set, select
+from gearcm.detect.groups import (
     check_no_leakage,
     cracked_labels,
     deduplicate_twins,
     physical_groups,
     twin_groups,
 )
-from detect.synthetic import SyntheticParams, synthetic_features
+from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 
 
 def _table() -> pd.DataFrame:
@@ -142,7 +142,7 @@ def test_check_no_leakage():
 def test_a_set_narrowed_to_level_features_keeps_only_those_columns():
     import pandas as pd
 
-    from detect.features import resolve_feature_set
+    from gearcm.detect.features import resolve_feature_set
 
     frame = pd.DataFrame(columns=["recording_id", "mrdmd.1.energy", "mrdmd.1.sideband_amplitude",
                                   "mrdmd.residual.sideband_amplitude", "mrdmd.2.damage_index",

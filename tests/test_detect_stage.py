@@ -10,9 +10,9 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from detect.synthetic import SyntheticParams, synthetic_features
-from pipelines.cli import app
-from pipelines.detect_stage import (
+from gearcm.detect.synthetic import SyntheticParams, synthetic_features
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.detect_stage import (
     DetectSection,
     apply_model,
     evaluate_features,
@@ -20,7 +20,7 @@ from pipelines.detect_stage import (
     load_model,
     train_model,
 )
-from pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.errors import ConfigError, DataError
 
 INFORMATIVE = ("wavelet.3.damage_index", "mrdmd.2.damage_index", "fourier.1.sideband_sum")
 

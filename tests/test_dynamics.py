@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from features.dynamics import (
+from gearcm.features.dynamics import (
     IMPACT,
     MESH,
     SEPARATION,
@@ -22,8 +22,8 @@ from features.dynamics import (
     poincare_points,
     start_up_statistics,
 )
-from pipelines.errors import ConfigError
-from pipelines.config import load_config, parse_config
+from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.config import load_config, parse_config
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
@@ -103,7 +103,7 @@ def test_config_errors_name_the_field():
 
 
 def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
-    from pipelines.dynamics_stage import run_dynamics
+    from gearcm.pipelines.dynamics_stage import run_dynamics
 
     calls = []
     summary = run_dynamics(_small_config(), tmp_path, progress=lambda d, t, n: calls.append((d, t)))
@@ -128,7 +128,7 @@ def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_flu
     # Paper, Figs. 11-12 at 7,200 r/min: a larger constant drive torque F1 presses the teeth
     # deeper and brings stable meshing sooner; the drive fluctuation F3 barely changes the
     # start-up. Averaged over 8 initial mesh phases (single start-ups scatter by ~1 ms).
-    from pipelines.dynamics_stage import start_up_over_phases
+    from gearcm.pipelines.dynamics_stage import start_up_over_phases
 
     config = load_config(CONFIG)[0]
     dyn = config.dynamics
@@ -150,7 +150,7 @@ def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_flu
 def test_dynamics_command_refuses_a_gear_pair_config(tmp_path):
     from typer.testing import CliRunner
 
-    from pipelines.cli import app
+    from gearcm.pipelines.cli import app
 
     config = tmp_path / "pair.toml"
     config.write_text('[run]\nname = "pair"\n')
@@ -160,7 +160,7 @@ def test_dynamics_command_refuses_a_gear_pair_config(tmp_path):
 
 
 def test_start_up_statistics_use_the_simulator_event_codes():
-    from simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
-    from features.dynamics import IMPACT, MESH, SEPARATION
+    from gearcm.simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
+    from gearcm.features.dynamics import IMPACT, MESH, SEPARATION
 
     assert (IMPACT, MESH, SEPARATION) == (EV_IMPACT, EV_MESH, EV_SEPARATION)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from features.emd import EMDParams, emd_components, emd_feature_names, emd_features
+from gearcm.features.emd import EMDParams, emd_components, emd_feature_names, emd_features
 
 FS = 10_000.0
 T = np.arange(20_000) / FS

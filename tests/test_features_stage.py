@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from pipelines.cli import app
-from pipelines.config import load_config, parse_config, section_hash
-from pipelines.errors import ConfigError, DataError
-from pipelines.features_stage import extract_features, feature_columns, read_features
-from pipelines.mcap_io import sha256_file
-from pipelines.simulate_stage import simulate_dataset
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.config import load_config, parse_config, section_hash
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.features_stage import extract_features, feature_columns, read_features
+from gearcm.pipelines.mcap_io import sha256_file
+from gearcm.pipelines.simulate_stage import simulate_dataset
 
 runner = CliRunner()
 

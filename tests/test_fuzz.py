@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from fuzz_inputs import TARGETS, importer_readers, target_strategy
-from pipelines.config import parse_config
-from pipelines.errors import ConfigError
+from gearcm.pipelines.config import parse_config
+from gearcm.pipelines.errors import ConfigError
 
 # Fast enough for every run of the suite: ~150 examples per target, no example database so
 # that a run is reproducible from the seed hypothesis prints on failure.

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from simulate import (
+from gearcm.simulate import (
     GearPairGroups,
     GearPairPhysical,
     TimeGrid,

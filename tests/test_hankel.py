@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import features.hankel as hankel
-from features.hankel import HankelOperator, accumulate_exponential_sums
+import gearcm.features.hankel as hankel
+from gearcm.features.hankel import HankelOperator, accumulate_exponential_sums
 
 SETTINGS = settings(max_examples=60, deadline=None)
 

@@ -21,11 +21,11 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from detect.evaluation import evaluate
-from detect.synthetic import SyntheticParams, synthetic_features
-from pipelines.cli import user_errors
-from pipelines.errors import ConfigError, DataError
-from pipelines.history import (
+from gearcm.detect.evaluation import evaluate
+from gearcm.detect.synthetic import SyntheticParams, synthetic_features
+from gearcm.pipelines.cli import user_errors
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.history import (
     KEY,
     REGRESSION_EXIT_CODE,
     RegressionError,

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pipelines.config import load_config
-from simulate import ToothCrack
-from simulate.impact import (
+from gearcm.pipelines.config import load_config
+from gearcm.simulate import ToothCrack
+from gearcm.simulate.impact import (
     ImpactTrain,
     impact_grid,
     impact_sensor_record,
@@ -22,9 +22,9 @@ from simulate.impact import (
     simulate_impact_train,
     static_state,
 )
-from simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
-from simulate.params import TimeGrid
-from features.dynamics import classify_regime
+from gearcm.simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
+from gearcm.simulate.params import TimeGrid
+from gearcm.features.dynamics import classify_regime
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 

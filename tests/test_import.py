@@ -24,12 +24,12 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from scipy.io import wavfile
 from typer.testing import CliRunner
 
-from pipelines.config import DetectSection, FeaturesSection, WindowsSection
-from pipelines.detect_stage import apply_model, evaluate_features, train_model
-from pipelines.errors import ConfigError, DataError
-from pipelines.features_stage import extract_features, read_features
-from pipelines.importers import ImportFailures, ImportOptions, import_command, import_dataset
-from pipelines.mcap_io import read_recording, sha256_file
+from gearcm.pipelines.config import DetectSection, FeaturesSection, WindowsSection
+from gearcm.pipelines.detect_stage import apply_model, evaluate_features, train_model
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.features_stage import extract_features, read_features
+from gearcm.pipelines.importers import ImportFailures, ImportOptions, import_command, import_dataset
+from gearcm.pipelines.mcap_io import read_recording, sha256_file
 
 FS = 5000.0  # Hz
 RPM = 1500.0  # shaft 25 Hz
@@ -313,7 +313,7 @@ def test_evaluate_runs_on_imported_recordings(feature_tables):
 def test_cli_imports_and_reports_errors_with_exit_codes(sources, tmp_path):
     app = typer.Typer()
     app.callback()(lambda: None)
-    from pipelines.cli import user_errors
+    from gearcm.pipelines.cli import user_errors
 
     app.command("import")(user_errors(import_command))
     runner = CliRunner()
@@ -601,8 +601,8 @@ def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
     """[recordings] puts an import stage first; a changed source file re-imports it."""
     import shutil
 
-    from pipelines.build import read_lock, run_pipeline
-    from pipelines.cli import app
+    from gearcm.pipelines.build import read_lock, run_pipeline
+    from gearcm.pipelines.cli import app
 
     root = tmp_path / "rig"
     shutil.copytree(sources["root"] / "raw", root / "raw")
@@ -636,7 +636,7 @@ def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
 
 def test_a_recordings_table_is_checked_like_gearcm_import_at_config_load(tmp_path):
     """[recordings] options gearcm import would refuse are refused when the config loads."""
-    from pipelines.config import load_config
+    from gearcm.pipelines.config import load_config
 
     config = tmp_path / "rig.toml"
     config.write_text(RECORDINGS_RUN.replace('variable = "vib"', 'variable = "vib"\nunits = "furlongs"'))

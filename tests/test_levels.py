@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from features.levels import damage_index, hankel_singular_values, level_feature_names, level_features
+from gearcm.features.levels import damage_index, hankel_singular_values, level_feature_names, level_features
 
 FS = 8192.0
 M = 8192

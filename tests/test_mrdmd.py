@@ -19,8 +19,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
-import features.hankel as hankel
-from features.mrdmd import (
+import gearcm.features.hankel as hankel
+from gearcm.features.mrdmd import (
     SIGMA_RTOL,
     MrDMDParams,
     dyadic_ranges,
@@ -206,7 +206,7 @@ def test_ill_conditioned_node_svd_solver_keeps_dense_accuracy():
         assert node.step == 492 and node.rank == 4
         np.testing.assert_allclose(np.sort(node.frequencies[node.frequencies > 0]), f, rtol=rtol)
     with pytest.raises(ValueError, match="solver='svd'"):
-        import features.mrdmd as mr
+        import gearcm.features.mrdmd as mr
 
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(mr, "_SVD_SOLVER_LIMIT", 10)

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from pipelines.cli import app
-from pipelines.detect_stage import DetectSection, evaluate_features
-from pipelines.features_stage import read_features
-from pipelines.mcap_io import Recording, Signal, write_recording
-from pipelines.report import METRIC_KEYS, REPORT_KEYS, SCHEMA, build_report, write_report
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.detect_stage import DetectSection, evaluate_features
+from gearcm.pipelines.features_stage import read_features
+from gearcm.pipelines.mcap_io import Recording, Signal, write_recording
+from gearcm.pipelines.report import METRIC_KEYS, REPORT_KEYS, SCHEMA, build_report, write_report
 
 
 def _helpers():

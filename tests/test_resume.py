@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from pipelines.build import LOCK_FILE
+from gearcm.pipelines.build import LOCK_FILE
 
 from test_build import TINY as CONFIG  # the same tiny run as the caching tests
 
-GEARCM = [sys.executable, "-m", "pipelines.cli"]
+GEARCM = [sys.executable, "-m", "gearcm.pipelines.cli"]
 
 
 def _run(cwd: Path, *extra: str) -> subprocess.Popen:

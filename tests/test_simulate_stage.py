@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from pipelines.cli import app
-from pipelines.config import load_config, parse_config
-from pipelines.errors import ConfigError
-from pipelines.mcap_io import read_recording
-from pipelines.simulate_stage import plan_recordings, simulate_dataset
-from simulate import GearPairGroups, GearPairPhysical
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.config import load_config, parse_config
+from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.mcap_io import read_recording
+from gearcm.pipelines.simulate_stage import plan_recordings, simulate_dataset
+from gearcm.simulate import GearPairGroups, GearPairPhysical
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()

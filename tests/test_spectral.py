@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from features.spectral import fourier_feature_names, fourier_features, tone_amplitudes
+from gearcm.features.spectral import fourier_feature_names, fourier_features, tone_amplitudes
 
 FS = 10_000.0
 M = 10_000  # 1 Hz bins

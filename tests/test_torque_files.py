@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipelines.torque_files import (
+from gearcm.pipelines.torque_files import (
     TorqueFileError,
     read_openfast_out,
     read_torque_csv,

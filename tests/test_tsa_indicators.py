@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from features.indicators import (
+from gearcm.features.indicators import (
     crest_factor,
     energy_ratio,
     fm0,
@@ -20,7 +20,7 @@ from features.indicators import (
     rms,
     sideband_level,
 )
-from features.tsa import (
+from gearcm.features.tsa import (
     OrderFilter,
     TSAParams,
     angular_resample,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import pywt
 
-from features.hankel import antidiagonal_average as hankel_average
-from features.hankel import delay_embedding
-from features.wavelet import (
+from gearcm.features.hankel import antidiagonal_average as hankel_average
+from gearcm.features.hankel import delay_embedding
+from gearcm.features.wavelet import (
     WaveletParams,
     component_labels,
     embedded_wavelet_components,

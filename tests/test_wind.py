@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from simulate.wind import (
+from gearcm.simulate.wind import (
     NREL5MW,
     TorqueSeries,
     kaimal_length_scale,

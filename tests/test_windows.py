@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from features.tsa import shaft_frequency_from_pulses, tacho_pulse_times
-from features.windows import (
+from gearcm.features.tsa import shaft_frequency_from_pulses, tacho_pulse_times
+from gearcm.features.windows import (
     WindowSpec,
     implied_shaft_frequency,
     tile_windows,
