@@ -42,7 +42,7 @@ from rich.table import Table  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from gearcm.pipelines.config import load_config  # noqa: E402
-from gearcm.pipelines.simulate_stage import plan_recordings  # noqa: E402
+from gearcm.pipelines.stages.simulate import plan_recordings  # noqa: E402
 from gearcm.simulate import integrate_gear_pair, sensor_grid, simulate_gear_pair  # noqa: E402
 from gearcm.simulate.params import TimeGrid  # noqa: E402
 
@@ -553,7 +553,7 @@ def gearcm_command() -> list[str]:
     script = Path(sys.executable).with_name("gearcm")
     if script.exists():
         return [str(script)]
-    return [sys.executable, "-c", "from pipelines.cli import main; main()"]
+    return [sys.executable, "-c", "from gearcm.pipelines.cli import main; main()"]
 
 
 def wind_available() -> tuple[bool, str]:

@@ -1,12 +1,39 @@
-"""Errors that reach the user as one clear message and an exit code, never a traceback."""
+"""The one error hierarchy of gearcm: errors that reach the user as one clear message and an
+exit code, never a traceback.
+
+::
+
+    GearcmError                      exit 1 (data) or 2 (usage, config)
+    +-- ConfigError                  a config file or value; .field is the dotted field
+    +-- DataError                    a dataset, recording or input file; .path names it
+    |   +-- DatasetFileError         a gearcm dataset file (MCAP, manifest): .path, .reason
+    |   +-- TorqueFileError          a torque series file (OpenFAST .out, CSV)
+    |   +-- BatchFailures            items of a --keep-going batch that failed
+    +-- RegressionError              (gearcm.pipelines.history) exit 3
+
+The CLI turns any of them into ``error: <message>`` and ``exit_code``; library callers
+catch :class:`GearcmError` or one of its kinds.
+"""
 
 from __future__ import annotations
 
+import os
+
+__all__ = ["BatchFailures", "ConfigError", "DataError", "DatasetFileError", "GearcmError", "TorqueFileError"]
+
 
 class GearcmError(Exception):
-    """A failure the user can act on. ``exit_code`` 1: bad data; 2: bad usage or config."""
+    """A failure the user can act on. ``exit_code`` 1: bad data; 2: bad usage or config.
+
+    ``path`` and ``field``, when known, name the file and the (dotted) config field or
+    option that the message is about, for callers that act on them rather than print."""
 
     exit_code = 1
+
+    def __init__(self, message: str, *, path: str | os.PathLike | None = None, field: str | None = None):
+        super().__init__(message)
+        self.path = None if path is None else os.fspath(path)
+        self.field = field
 
 
 class ConfigError(GearcmError):
@@ -21,13 +48,34 @@ class DataError(GearcmError):
     exit_code = 1
 
 
+class DatasetFileError(DataError):
+    """A dataset file is missing, unreadable, corrupt or not what was expected.
+
+    ``str(err)`` is ``"<path>: <reason>"``; ``err.path`` and ``err.reason`` hold the parts.
+    """
+
+    def __init__(self, path: str | os.PathLike, reason: str):
+        self.reason = reason
+        super().__init__(f"{os.fspath(path)}: {reason}", path=path)
+
+
+class TorqueFileError(DataError):
+    """A torque file is missing, malformed, or lacks the requested data."""
+
+
 class BatchFailures(DataError):
     """Items of a batch that failed under ``--keep-going``, after the others were done.
 
     ``failures`` is a list of (item, message); the message is the summary a user reads."""
 
-    def __init__(self, source: object, failures: list[tuple[object, str]], total: int, done_note: str,
-                 action: str = "failed"):
+    def __init__(
+        self,
+        source: object,
+        failures: list[tuple[object, str]],
+        total: int,
+        done_note: str,
+        action: str = "failed",
+    ):
         self.failures = failures
         head = f"{source}: {len(failures)} of {total} recordings {action} ({done_note})"
         super().__init__(head + ":\n" + "\n".join(f"  - {message}" for _item, message in failures))

@@ -22,7 +22,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from .errors import ConfigError, DataError
+from gearcm.pipelines.errors import ConfigError, DataError
 
 __all__ = ["EXECUTORS", "ExecutorSpec", "TaskPool", "open_pool"]
 

@@ -17,18 +17,8 @@ import numpy as np
 from typer.testing import CliRunner
 
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.mcap_io import (
-    MESSAGE_ENCODING,
-    SCHEMA_ENCODING,
-    SCHEMA_NAME,
-    SIGNAL_BLOCK_DEFINITION,
-    Recording,
-    Signal,
-    encode_signal_block,
-    read_recording,
-    sha256_file,
-    write_recording,
-)
+from gearcm.pipelines.formats.mcap import MESSAGE_ENCODING, SCHEMA_ENCODING, SCHEMA_NAME, SIGNAL_BLOCK_DEFINITION, Recording, Signal, encode_signal_block, read_recording, write_recording
+from gearcm.pipelines.common import sha256_file
 
 # Two recordings (healthy, cracked) of 1,385 samples at 40 kHz; windows of 396 + 400 samples.
 TINY_CONFIG = """\
@@ -94,7 +84,7 @@ def run_cli(*args) -> tuple[int, str, BaseException | None]:
 def make_dataset(root: Path) -> tuple[Path, Path]:
     """Write TINY_CONFIG to root/run.toml and simulate it into root/dataset."""
     from gearcm.pipelines.config import load_config
-    from gearcm.pipelines.simulate_stage import simulate_dataset
+    from gearcm.pipelines.stages.simulate import simulate_dataset
 
     root.mkdir(parents=True, exist_ok=True)
     config = root / "run.toml"
@@ -374,9 +364,10 @@ def _config_floats_finite(value) -> bool:
 def check_config_mapping(data: dict, workdir: Path | None = None) -> str:
     """parse_config raises only ConfigError; a valid config round-trips through resolved()
     (same hash) and plans its recordings (what `config validate` does) without a crash."""
-    from gearcm.pipelines.config import config_hash, parse_config, resolved, section_hash
+    from gearcm.pipelines.config import config_hash, parse_config, resolved
+    from gearcm.pipelines.common import section_hash
     from gearcm.pipelines.errors import ConfigError
-    from gearcm.pipelines.simulate_stage import plan_recordings
+    from gearcm.pipelines.stages.simulate import plan_recordings
 
     try:
         config = parse_config(data, "fuzz.toml")
@@ -496,7 +487,8 @@ def mutate(data: bytes, edits) -> bytes:
 
 def check_mcap_bytes(data: bytes, workdir: Path) -> str:
     """read_recording and describe_recording return or raise DatasetFileError naming the file."""
-    from gearcm.pipelines.mcap_io import DatasetFileError, describe_recording
+    from gearcm.pipelines.errors import DatasetFileError
+    from gearcm.pipelines.formats.mcap import describe_recording
 
     path = workdir / "fuzz.mcap"
     path.write_bytes(data)
@@ -585,7 +577,8 @@ def csv_text_strategy():
 
 def check_torque_text(text: str, workdir: Path) -> str:
     """read_torque_csv / read_openfast_out return a valid series or raise TorqueFileError."""
-    from gearcm.pipelines.torque_files import TorqueFileError, read_openfast_out, read_torque_csv
+    from gearcm.pipelines.errors import TorqueFileError
+    from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv
 
     path = workdir / "torque.csv"
     path.write_bytes(text.encode("utf-8", "surrogatepass"))
@@ -614,7 +607,7 @@ def check_torque_text(text: str, workdir: Path) -> str:
 def importer_readers():
     """(name, call(path)) of the text readers of pipelines.importers, when that module exists."""
     try:
-        from gearcm.pipelines import importers
+        from gearcm.pipelines.formats import recordings as importers
     except ImportError:
         return None, []
     calls = {

@@ -34,7 +34,7 @@ from fuzz_inputs import (
     write_foreign_mcap,
     write_signal_mcap,
 )
-from gearcm.pipelines.mcap_io import Signal
+from gearcm.pipelines.formats.mcap import Signal
 
 GEARCM = [str(Path(sys.executable).with_name("gearcm"))]  # the console script of this environment
 
@@ -364,7 +364,8 @@ def test_bad_torque_csv(tmp_path, case):
 
 def test_unsupported_torque_unit_names_the_file(tmp_path):
     """The reader's own refusal (the CLI refuses the config first once diff 2 lands)."""
-    from gearcm.pipelines.torque_files import TorqueFileError, read_torque_csv
+    from gearcm.pipelines.errors import TorqueFileError
+    from gearcm.pipelines.formats.torque import read_torque_csv
 
     csv = _write_csv(tmp_path / "torque.csv", GOOD_TORQUE)
     with pytest.raises(TorqueFileError, match="unsupported torque unit 'lbf ft'") as info:
@@ -542,7 +543,7 @@ def test_debug_shows_the_traceback(tiny, tmp_path):
 
 def test_features_keep_going_analyses_the_others_and_lists_the_failures(tiny, tmp_path):
     """One recording corrupt: the other is analysed; exit 1 with a summary of the failure."""
-    from gearcm.pipelines.features_stage import read_features
+    from gearcm.pipelines.formats.tables import read_features
 
     data = copy_dataset(tiny["dataset"], tmp_path / "data")
     files = sorted(data.glob("*.mcap"))

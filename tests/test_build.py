@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from gearcm.pipelines.build import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
+from gearcm.pipelines.run.pipeline import LOCK_FILE, read_lock, run_directory_lock, run_pipeline
 from gearcm.pipelines.cli import app
 from gearcm.pipelines.errors import DataError
 from gearcm.pipelines.executors import ExecutorSpec
@@ -278,7 +278,7 @@ def test_evaluate_with_a_bad_database_fails_before_running(tiny, tmp_path):
 
 
 def test_changed_fields_names_leaves_and_list_items():
-    from gearcm.pipelines.build import changed_fields
+    from gearcm.pipelines.run.pipeline import changed_fields
 
     before = {"detect": {"n_boot": 10, "feature_sets": ["mrdmd", "wavelet"], "seed": 0}}
     after = {"detect": {"n_boot": 20, "feature_sets": ["mrdmd", "fourier"], "seed": 0}}
@@ -326,7 +326,7 @@ n_boot = 0
 
 
 def test_impact_model_recordings_flow_through_the_same_pipeline(tmp_path):
-    from gearcm.pipelines.mcap_io import read_recording
+    from gearcm.pipelines.formats.mcap import read_recording
 
     root = Path(__file__).resolve().parents[1]
     config = tmp_path / "impact.toml"

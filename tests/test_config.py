@@ -10,8 +10,8 @@ import pytest
 
 from gearcm.pipelines.config import apply_overrides, load_config, parse_override
 from gearcm.pipelines.errors import ConfigError
-from gearcm.pipelines.mcap_io import read_recording
-from gearcm.pipelines.simulate_stage import plan_recordings, simulate_dataset
+from gearcm.pipelines.formats.mcap import read_recording
+from gearcm.pipelines.stages.simulate import plan_recordings, simulate_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,23 +18,10 @@ from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
 from fuzz_inputs import write_foreign_mcap
-from gearcm.pipelines import mcap_io
-from gearcm.pipelines.mcap_io import (
-    SCHEMA_NAME,
-    SIGNAL_BLOCK_DEFINITION,
-    DatasetFileError,
-    Recording,
-    Signal,
-    atomic_write_bytes,
-    atomic_write_json,
-    atomic_write_text,
-    decode_signal_block,
-    describe_recording,
-    encode_signal_block,
-    read_recording,
-    sha256_file,
-    write_recording,
-)
+from gearcm.pipelines.formats import mcap as mcap_io
+from gearcm.pipelines.formats.mcap import SCHEMA_NAME, SIGNAL_BLOCK_DEFINITION, Recording, Signal, decode_signal_block, describe_recording, encode_signal_block, read_recording, write_recording
+from gearcm.pipelines.errors import DatasetFileError
+from gearcm.pipelines.common import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256_file
 
 LIB = "gearcm-test/0"
 FS = 200e6 / 3000  # 66 666.67 Hz, not an integer: exercises repr round trip

@@ -12,14 +12,7 @@ from typer.testing import CliRunner
 
 from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.detect_stage import (
-    DetectSection,
-    apply_model,
-    evaluate_features,
-    load_detect_section,
-    load_model,
-    train_model,
-)
+from gearcm.pipelines.stages.detect import DetectSection, apply_model, evaluate_features, load_detect_section, load_model, train_model
 from gearcm.pipelines.errors import ConfigError, DataError
 
 INFORMATIVE = ("wavelet.3.damage_index", "mrdmd.2.damage_index", "fourier.1.sideband_sum")

@@ -103,7 +103,7 @@ def test_config_errors_name_the_field():
 
 
 def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
-    from gearcm.pipelines.dynamics_stage import run_dynamics
+    from gearcm.pipelines.stages.dynamics import run_dynamics
 
     calls = []
     summary = run_dynamics(_small_config(), tmp_path, progress=lambda d, t, n: calls.append((d, t)))
@@ -128,7 +128,7 @@ def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_flu
     # Paper, Figs. 11-12 at 7,200 r/min: a larger constant drive torque F1 presses the teeth
     # deeper and brings stable meshing sooner; the drive fluctuation F3 barely changes the
     # start-up. Averaged over 8 initial mesh phases (single start-ups scatter by ~1 ms).
-    from gearcm.pipelines.dynamics_stage import start_up_over_phases
+    from gearcm.pipelines.stages.dynamics import start_up_over_phases
 
     config = load_config(CONFIG)[0]
     dyn = config.dynamics

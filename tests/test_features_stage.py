@@ -10,11 +10,14 @@ import pytest
 from typer.testing import CliRunner
 
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.config import load_config, parse_config, section_hash
+from gearcm.pipelines.config import load_config, parse_config
+from gearcm.pipelines.common import section_hash
 from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.features_stage import extract_features, feature_columns, read_features
-from gearcm.pipelines.mcap_io import sha256_file
-from gearcm.pipelines.simulate_stage import simulate_dataset
+from gearcm.pipelines.stages.features import extract_features
+from gearcm.detect.features import feature_columns
+from gearcm.pipelines.formats.tables import read_features
+from gearcm.pipelines.common import sha256_file
+from gearcm.pipelines.stages.simulate import simulate_dataset
 
 runner = CliRunner()
 

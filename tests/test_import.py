@@ -25,11 +25,13 @@ from scipy.io import wavfile
 from typer.testing import CliRunner
 
 from gearcm.pipelines.config import DetectSection, FeaturesSection, WindowsSection
-from gearcm.pipelines.detect_stage import apply_model, evaluate_features, train_model
+from gearcm.pipelines.stages.detect import apply_model, evaluate_features, train_model
 from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.features_stage import extract_features, read_features
-from gearcm.pipelines.importers import ImportFailures, ImportOptions, import_command, import_dataset
-from gearcm.pipelines.mcap_io import read_recording, sha256_file
+from gearcm.pipelines.stages.features import extract_features
+from gearcm.pipelines.formats.tables import read_features
+from gearcm.pipelines.formats.recordings import ImportFailures, ImportOptions, import_command, import_dataset
+from gearcm.pipelines.formats.mcap import read_recording
+from gearcm.pipelines.common import sha256_file
 
 FS = 5000.0  # Hz
 RPM = 1500.0  # shaft 25 Hz
@@ -601,7 +603,7 @@ def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
     """[recordings] puts an import stage first; a changed source file re-imports it."""
     import shutil
 
-    from gearcm.pipelines.build import read_lock, run_pipeline
+    from gearcm.pipelines.run.pipeline import read_lock, run_pipeline
     from gearcm.pipelines.cli import app
 
     root = tmp_path / "rig"

@@ -13,9 +13,9 @@ import pytest
 from typer.testing import CliRunner
 
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.detect_stage import DetectSection, evaluate_features
-from gearcm.pipelines.features_stage import read_features
-from gearcm.pipelines.mcap_io import Recording, Signal, write_recording
+from gearcm.pipelines.stages.detect import DetectSection, evaluate_features
+from gearcm.pipelines.formats.tables import read_features
+from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
 from gearcm.pipelines.report import METRIC_KEYS, REPORT_KEYS, SCHEMA, build_report, write_report
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gearcm.pipelines.build import LOCK_FILE
+from gearcm.pipelines.run.pipeline import LOCK_FILE
 
 from test_build import TINY as CONFIG  # the same tiny run as the caching tests
 

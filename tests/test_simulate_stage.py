@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 from gearcm.pipelines.cli import app
 from gearcm.pipelines.config import load_config, parse_config
 from gearcm.pipelines.errors import ConfigError
-from gearcm.pipelines.mcap_io import read_recording
-from gearcm.pipelines.simulate_stage import plan_recordings, simulate_dataset
+from gearcm.pipelines.formats.mcap import read_recording
+from gearcm.pipelines.stages.simulate import plan_recordings, simulate_dataset
 from gearcm.simulate import GearPairGroups, GearPairPhysical
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gearcm.pipelines.torque_files import (
-    TorqueFileError,
-    read_openfast_out,
-    read_torque_csv,
-    torque_unit_factor,
-)
+from gearcm.pipelines.errors import TorqueFileError
+from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv, torque_unit_factor
 
 # Layout of an OpenFAST v3 text output: 6 free-text lines, names, units, tab-separated rows.
 OPENFAST_HEADER = (

@@ -7,19 +7,14 @@ hash the same.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import tomllib
-from collections.abc import Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from gearcm.simulate import GearPairGroups, GearPairPhysical, ToothCrack
 
-from .errors import ConfigError
+from gearcm.pipelines.errors import ConfigError
 
 if TYPE_CHECKING:  # simulate.impact loads numba kernels; configs only need it to build a train
     from gearcm.simulate.impact import ImpactTrain
@@ -110,7 +105,7 @@ class WindSection(_Section):
     @field_validator("torque_unit")
     @classmethod
     def _known_torque_unit(cls, value: str) -> str:
-        from .torque_files import torque_unit_factor
+        from gearcm.pipelines.formats.torque import torque_unit_factor
 
         torque_unit_factor(value)  # ValueError: names the unit and the accepted spellings
         return value
@@ -411,6 +406,25 @@ class FeaturesSection(_Section):
             raise ValueError("methods: give at least one feature method")
         return self
 
+    def params(self):
+        """The section as the frozen :class:`gearcm.features.FeatureParams` of the library."""
+        from gearcm.features.methods import FeatureParams
+
+        return FeatureParams(
+            methods=tuple(self.methods),
+            windows=self.windows.spec(),
+            singular_values=self.singular_values,
+            wavelet=self.wavelet.wavelet,
+            wavelet_mode=self.wavelet.mode,
+            mrdmd_max_cycles=self.mrdmd.max_cycles,
+            mrdmd_rank=self.mrdmd.rank,
+            mrdmd_nyquist_factor=self.mrdmd.nyquist_factor,
+            tsa_points_per_revolution=self.tsa.points_per_revolution,
+            tsa_shaft_harmonics=self.tsa.shaft_harmonics,
+            tsa_sidebands=self.tsa.sidebands,
+            emd_max_imfs=self.emd.max_imfs,
+        )
+
 
 DEFAULT_DETECTORS = ["logistic", "random_forest", "svm", "isolation_forest", "mahalanobis", "lof", "one_class_svm", "threshold"]
 DEFAULT_FEATURE_SETS = ["mrdmd", "wavelet", "fourier", "tsa", "emd"]
@@ -510,7 +524,7 @@ class RecordingsSection(_Section):
         """The checks of ``gearcm import`` (importers.ImportOptions), as errors naming recordings.<field>."""
         from pydantic_core import InitErrorDetails, PydanticCustomError
 
-        from .importers import ImportOptions  # lazily: importers imports this module
+        from gearcm.pipelines.formats.recordings import ImportOptions  # lazily: importers imports this module
 
         try:
             ImportOptions(**self.model_dump(exclude={"index"}))
@@ -543,134 +557,3 @@ class Config(_Section):
         if self.dynamics.restitution is not None:
             overrides.setdefault("restitution", self.dynamics.restitution)
         return self.simulate.impact.train(**overrides)
-
-
-def _format_validation_error(source: str, error: ValidationError) -> str:
-    lines = []
-    for item in error.errors():
-        field = ".".join(str(p) for p in item["loc"]) or "(top level)"
-        message = item["msg"].removeprefix("Value error, ")
-        if item["type"] == "extra_forbidden":
-            message = "unknown field (check the spelling)"
-        lines.append(f"{source}: {field}: {message}")
-    return "\n".join(lines)
-
-
-def parse_config(data: dict, source: str = "config") -> Config:
-    """Validate a config mapping; errors name the source and the dotted field."""
-    try:
-        config = Config.model_validate(data)
-        # cross-field physics checks of the model's simulator (e.g. sum |k_j| < 1)
-        if config.simulate.model == "impact":
-            teeth = config.impact_train().teeth_gear1
-        else:
-            teeth = config.simulate.base_physical().teeth_driving
-        if config.simulate.crack.tooth is not None:
-            config.simulate.tooth_crack(10.0).start_angle_deg(teeth)
-    except ValidationError as error:
-        raise ConfigError(_format_validation_error(source, error)) from None
-    except ValueError as error:
-        simulate = data.get("simulate") if isinstance(data, dict) else None
-        where = "simulate.impact" if isinstance(simulate, dict) and simulate.get("model") == "impact" else "simulate"
-        raise ConfigError(f"{source}: {where}: {error}") from None
-    return config
-
-
-def _read_toml(path: Path) -> tuple[dict, bytes]:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
-    except OSError as error:
-        raise ConfigError(f"{path}: cannot read the config file ({error.strerror})") from None
-    try:
-        return tomllib.loads(raw.decode("utf-8")), raw
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file; expected a TOML config") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path}: not valid TOML: {error}") from None
-
-
-def merge_tables(base: dict, update: dict) -> dict:
-    """``update`` laid over ``base``: tables merge key by key, any other value replaces."""
-    out = dict(base)
-    for key, value in update.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merge_tables(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _with_base(path: Path, data: dict, chain: tuple[Path, ...] = ()) -> dict:
-    """Resolve ``extends = "other.toml"`` (relative to the file): the file laid over its base."""
-    base_name = data.pop("extends", None)
-    if base_name is None:
-        return data
-    if not isinstance(base_name, str):
-        raise ConfigError(f"{path}: extends: expected the path of a base config, got {base_name!r}")
-    base_path = (path.parent / base_name).resolve()
-    if base_path in chain or base_path == path.resolve():
-        raise ConfigError(f"{path}: extends: {base_name} extends this file again (a cycle)")
-    base, _ = _read_toml(base_path)
-    return merge_tables(_with_base(base_path, base, chain + (path.resolve(),)), data)
-
-
-def parse_override(assignment: str) -> tuple[list[str], object]:
-    """``section.key=value`` -> (["section", "key"], value); the value is read as a TOML
-    value (numbers, booleans, lists, quoted strings), else taken as a bare string."""
-    field, sep, text = assignment.partition("=")
-    keys = [k.strip() for k in field.split(".")]
-    if not sep or not all(keys):
-        raise ConfigError(f"--set {assignment}: expected section.key=value, e.g. simulate.revolutions=20")
-    try:
-        value = tomllib.loads(f"value = {text.strip()}")["value"]
-    except tomllib.TOMLDecodeError:
-        value = text.strip()
-    return keys, value
-
-
-def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
-    """Apply ``--set section.key=value`` assignments to a config mapping (a new mapping)."""
-    for assignment in overrides:
-        keys, value = parse_override(assignment)
-        update: object = value
-        for key in reversed(keys):
-            update = {key: update}
-        node = data
-        for depth, key in enumerate(keys[:-1]):
-            node = node.get(key, {}) if isinstance(node, dict) else None
-            if node is not None and not isinstance(node, dict):
-                raise ConfigError(f"--set {assignment}: {'.'.join(keys[: depth + 1])} is a value, not a section")
-        data = merge_tables(data, update)  # type: ignore[arg-type]
-    return data
-
-
-def load_config(path: str | Path, overrides: Sequence[str] = ()) -> tuple[Config, bytes]:
-    """Read and validate a TOML config; returns the config and the file's bytes.
-
-    A config may start from another (``extends = "base.toml"``, relative to the file) and
-    change only what differs; ``overrides`` are ``--set section.key=value`` assignments,
-    applied last."""
-    path = Path(path)
-    data, raw = _read_toml(path)
-    data = apply_overrides(_with_base(path, data), overrides)
-    source = str(path) if not overrides else f"{path} (with --set {' '.join(overrides)})"
-    return parse_config(data, source), raw
-
-
-def resolved(config: Config) -> dict:
-    """The config with every default filled in, as plain JSON-able values."""
-    return config.model_dump(mode="json")
-
-
-def section_hash(values: dict) -> str:
-    """SHA-256 of the canonical JSON of a resolved config, or of one section of it."""
-    text = json.dumps(values, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def config_hash(config: Config) -> str:
-    """The hash of what the simulate stage depends on: the run and simulate sections."""
-    values = resolved(config)
-    return section_hash({"run": values["run"], "simulate": values["simulate"]})

@@ -24,20 +24,20 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
 import math
 import os
-import secrets
 import struct
 import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import IO, Any, Iterator, Mapping
 
 import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
+
+from gearcm.pipelines.common import atomic_output
+from gearcm.pipelines.errors import DatasetFileError
 
 __all__ = [
     "ATTACHMENT_TIME_NS",
@@ -49,20 +49,14 @@ __all__ = [
     "SIGNAL_BLOCK_DEFINITION",
     "TOPIC_PREFIX",
     "ChannelSummary",
-    "DatasetFileError",
     "Recording",
     "RecordingSummary",
     "Signal",
-    "atomic_output",
-    "atomic_write_bytes",
-    "atomic_write_json",
-    "atomic_write_text",
     "decode_signal_block",
     "describe_recording",
     "encode_signal_block",
     "open_mcap_reader",
     "read_recording",
-    "sha256_file",
     "write_recording",
 ]
 
@@ -91,19 +85,6 @@ _U32 = struct.Struct("<I")
 _MAX_U64 = 2**64 - 1
 _MAX_U32 = 2**32 - 1
 _CHANNEL_KEYS = ("unit", "sample_rate", "n_samples", "start_time", "block_size")
-
-
-class DatasetFileError(ValueError):
-    """A dataset file is missing, unreadable, corrupt or not what was expected.
-
-    ``str(err)`` is ``"<path>: <reason>"``; ``err.path`` and ``err.reason`` hold
-    the parts.
-    """
-
-    def __init__(self, path: PathLike, reason: str):
-        self.path = os.fspath(path)
-        self.reason = reason
-        super().__init__(f"{self.path}: {reason}")
 
 
 # --------------------------------------------------------------------------- data
@@ -364,92 +345,6 @@ def decode_signal_block(data: bytes) -> tuple[int, float, int, str, np.ndarray]:
     return stamp_ns, sample_rate, first_sample, unit, samples
 
 
-# --------------------------------------------------------------------------- atomic files
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    except OSError:
-        return  # e.g. Windows: directories cannot be opened
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-@contextmanager
-def _atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
-    """Yield a binary file that replaces ``path`` atomically on clean exit.
-
-    The temporary file lives in the destination directory (so ``os.replace``
-    is atomic), is fsync'ed before the rename, and the directory is fsync'ed
-    after it.  On any exception the temporary file is removed and ``path`` is
-    left untouched.  A destination that cannot be created (no such directory,
-    permissions) raises :class:`DatasetFileError` naming ``path``.
-    """
-    dest = Path(path)
-    directory = dest.parent if str(dest.parent) else Path(".")
-    while True:
-        tmp = directory / f".{dest.name}.{secrets.token_hex(6)}.tmp"
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-            break
-        except FileExistsError:
-            continue
-        except OSError as exc:  # no such directory, not a directory, read-only, permissions
-            reason = exc.strerror or type(exc).__name__
-            raise DatasetFileError(dest, f"cannot write the file: {reason} (in directory {directory})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_dir(directory)
-
-
-#: Public name for streaming writers (np.save, pyarrow) that need a file object.
-atomic_output = _atomic_output
-
-
-def atomic_write_bytes(path: PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file, fsync, os.replace, fsync dir)."""
-    with _atomic_output(path) as fh:
-        fh.write(data)
-
-
-def atomic_write_text(path: PathLike, text: str, encoding: str = "utf-8") -> None:
-    """Write ``text`` to ``path`` atomically; no newline translation."""
-    atomic_write_bytes(path, text.encode(encoding))
-
-
-def atomic_write_json(path: PathLike, obj: Any, *, allow_nan: bool = False) -> None:
-    """Write ``obj`` as JSON (sorted keys, indent 2, trailing newline) atomically.
-
-    NaN/Infinity are rejected unless ``allow_nan`` (they are not valid JSON).
-    """
-    text = json.dumps(obj, sort_keys=True, indent=2, ensure_ascii=False, allow_nan=allow_nan)
-    atomic_write_text(path, text + "\n")
-
-
-def sha256_file(path: PathLike) -> str:
-    """SHA-256 hex digest of the file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class _HashingStream:
     """Write-only stream wrapper that hashes what passes through (Writer needs write/tell)."""
 
@@ -507,7 +402,7 @@ def write_recording(
             plan.append((_stamp_ns(sig.start_time, first, sig.sample_rate), order, block, first))
     plan.sort()
 
-    with _atomic_output(path) as fh:
+    with atomic_output(path) as fh:
         stream = _HashingStream(fh)
         writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         writer.start(profile="", library=library)

@@ -35,13 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import __version__
-from .config import Config, load_config, resolved, section_hash
-from .errors import ConfigError, DataError
-from .executors import ExecutorSpec, TaskPool, open_pool
-from .features_stage import read_manifest
-from .history import utc_now
-from .mcap_io import atomic_write_json, sha256_file
+from gearcm import __version__
+from gearcm.pipelines.config import Config, load_config, resolved
+from gearcm.pipelines.common import section_hash
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.executors import ExecutorSpec, TaskPool, open_pool
+from gearcm.pipelines.formats.manifest import read_manifest
+from gearcm.pipelines.common import utc_now
+from gearcm.pipelines.common import atomic_write_json, sha256_file
 
 __all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
 
@@ -103,7 +104,7 @@ def _external_inputs(config: Config, config_path: Path) -> dict[str, str]:
     """Files a config points at, by content: a torque file; the index CSV and every
     recording it lists."""
     if config.recordings is not None:
-        from .importers import read_index
+        from gearcm.pipelines.formats.recordings import read_index
 
         index = recordings_index(config, config_path)
         rows, raw = read_index(index)
@@ -360,26 +361,27 @@ def _stage_progress(progress, stage):
 def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor,
                  config_path: Path) -> None:
     if stage == "import":
-        from .importers import ImportOptions, import_dataset
+        from gearcm.pipelines.formats.recordings import ImportOptions, import_dataset
 
         options = ImportOptions(**config.recordings.model_dump(exclude={"index"}))
         with _stage_progress(progress, stage) as callback:
             import_dataset(recordings_index(config, config_path), out / DATASET_DIR, options, force=True,
                            progress=callback)
     elif stage == "simulate":
-        from .simulate_stage import simulate_dataset
+        from gearcm.pipelines.stages.simulate import simulate_dataset
 
         with _stage_progress(progress, stage) as callback:
             # The run owns OUT/dataset: a changed config replaces the earlier dataset.
             simulate_dataset(config, raw, out / DATASET_DIR, force=True, progress=callback, pool=pool)
     elif stage == "features":
-        from .features_stage import extract_features
+        from gearcm.pipelines.stages.features import extract_features
 
         with _stage_progress(progress, stage) as callback:
             extract_features(out / DATASET_DIR, config.features, out / FEATURES_DIR, progress=callback, pool=pool)
     else:
-        from .detect_stage import evaluate_features, read_table
-        from .report import write_report
+        from gearcm.pipelines.stages.detect import evaluate_features
+        from gearcm.pipelines.formats.tables import read_table
+        from gearcm.pipelines.report import write_report
 
         features_path = out / FEATURES_DIR / "features.parquet"
         frame, provenance = read_table(features_path)

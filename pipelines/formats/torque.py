@@ -8,7 +8,7 @@ Two formats:
 * CSV with a header row of column names (delimiter ``,``, ``;`` or tab, detected).
 
 Both readers return ``(time [s], torque [N m])`` as float64 arrays of equal length >= 2 with
-strictly increasing time, and raise :class:`TorqueFileError` (a ``ValueError``) naming the
+strictly increasing time, and raise :class:`TorqueFileError` (a :class:`~gearcm.pipelines.errors.DataError`) naming the
 file and what was expected when the file does not satisfy that.
 """
 
@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import TorqueFileError
+
 __all__ = [
     "TorqueFileError",
     "header_and_delimiter",
@@ -31,10 +33,6 @@ __all__ = [
     "read_torque_csv",
     "torque_unit_factor",
 ]
-
-
-class TorqueFileError(ValueError):
-    """A torque file is missing, malformed, or lacks the requested data."""
 
 
 # Accepted torque units and their factor to N m. Keys are normalised by _normalise_unit.

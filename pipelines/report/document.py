@@ -56,9 +56,9 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .mcap_io import atomic_output, atomic_write_json, atomic_write_text
-from .features_stage import shaft_and_teeth
+from gearcm import __version__
+from gearcm.pipelines.common import atomic_output, atomic_write_json, atomic_write_text, json_safe
+from gearcm.pipelines.stages.features import shaft_and_teeth
 
 SCHEMA = "gearcm-report/1"
 REPORT_KEYS = ("schema", "verdict", "summary", "provenance", "metrics", "per_scenario", "scenario_matrix", "failures",
@@ -82,36 +82,6 @@ def set_family(feature_set: str) -> str:
 
 def _in_family(table, families) -> "object":
     return table["feature_set"].map(set_family).isin(families)
-
-
-# --------------------------------------------------------------------------- JSON
-
-
-def json_safe(value):
-    """JSON-ready copy: NaN/inf -> None, numpy scalars and arrays -> Python values."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [json_safe(v) for v in value.tolist()]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if value is None:
-        return None
-    try:
-        import pandas as pd
-
-        if pd.isna(value):
-            return None
-    except (TypeError, ValueError):
-        pass
-    return value if isinstance(value, str) else str(value)
 
 
 def _records(frame) -> list[dict]:
@@ -399,17 +369,19 @@ def _fig_spectrum(base, healthy, cracked):
 
 
 def _components(provenance, recordings):
-    from .config import FeaturesSection
-    from .features_stage import WindowFeatures
+    from dataclasses import replace
+
+    from gearcm.features.methods import WindowFeatures
+    from gearcm.pipelines.config import FeaturesSection
 
     values = json.loads(provenance.get("gearcm.features_config", "{}") or "{}")
     section = FeaturesSection(**values) if values else FeaturesSection()
-    section = section.model_copy(update={"methods": ["mrdmd", "wavelet"]})
+    params = replace(section.params(), methods=("mrdmd", "wavelet"))
     out = []
     for rec in recordings:
         sig = rec.signals[section.signal]
         shaft, teeth = shaft_and_teeth(rec, "a report recording")
-        calc = WindowFeatures(section, sig.sample_rate, shaft, teeth)
+        calc = WindowFeatures(params, sig.sample_rate, shaft, teeth)
         window = np.asarray(sig.samples[: calc.length], dtype=float)
         _, comps = calc.compute(window, None)
         out.append((comps, sig.sample_rate, shaft))
@@ -736,7 +708,7 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
     summary = summarise(result)
     figs = _Figures(out_dir)
     if dataset_dir is not None:
-        from .mcap_io import read_recording
+        from gearcm.pipelines.formats.mcap import read_recording
 
         pair = _pair(frame, Path(dataset_dir))
         if pair is None:

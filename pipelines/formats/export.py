@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
-from .mcap_io import atomic_output, atomic_write_text, read_recording
+from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.common import atomic_output, atomic_write_text
+from gearcm.pipelines.formats.mcap import read_recording
 
 FORMATS = (".npy", ".csv", ".parquet")
 

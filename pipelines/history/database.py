@@ -48,14 +48,14 @@ import socket
 import subprocess
 import time
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Annotated, Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 import typer
 
-from . import __version__
-from .errors import ConfigError, DataError, GearcmError
+from gearcm import __version__
+from gearcm.pipelines.common import utc_now
+from gearcm.pipelines.errors import ConfigError, DataError, GearcmError
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -78,7 +78,6 @@ __all__ = [
     "history_command",
     "source_commit",
     "stored_metrics",
-    "utc_now",
     "KEY",
     "TREND_COLUMNS",
 ]
@@ -382,15 +381,10 @@ def open_history(db: str | os.PathLike, *, create: bool = True) -> History:
 # --------------------------------------------------------------------------- appending
 
 
-def utc_now() -> str:
-    """The current UTC time, ISO 8601 to the second: "2026-05-09T07:35:25+00:00"."""
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
 def source_commit() -> str | None:
     """The git commit of the source tree gearcm runs from, when it is a git checkout (an
     editable install); None otherwise."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # pipelines/history/ -> the repository
     try:
         out = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--show-toplevel", "--verify", "HEAD"],
@@ -442,7 +436,7 @@ class RunProvenance:
 
     def row(self) -> dict[str, Any]:
         """The gearcm_runs columns (details as JSON)."""
-        from .report import json_safe
+        from gearcm.pipelines.common import json_safe
 
         values = asdict(self)
         values["details"] = json.dumps(json_safe(dict(self.details)), sort_keys=True)
@@ -457,7 +451,7 @@ def metric_rows(metrics) -> list[dict[str, Any]]:
     rows (fold "all"), one per (detector, feature_set, protocol, metric); NaN -> None.
     ValueError when columns are missing, there is no pooled row, or a key repeats (e.g.
     the stacked tables of :func:`detect.evaluation.evaluate_by_frame`)."""
-    from .report import json_safe
+    from gearcm.pipelines.common import json_safe
 
     missing = [c for c in _METRIC_COLUMNS if c not in getattr(metrics, "columns", ())]
     if missing:
@@ -735,7 +729,7 @@ def history_plot(trend_df, path: str | os.PathLike, *, max_bands: int = 6, max_l
     Agg canvas, without pyplot: no display needed. ValueError for an empty table."""
     from matplotlib.figure import Figure
 
-    from .mcap_io import atomic_write_bytes
+    from gearcm.pipelines.common import atomic_write_bytes
 
     if trend_df.empty:
         raise ValueError("history_plot: the trend table is empty")

@@ -29,14 +29,14 @@ from gearcm.simulate import (
 
 from gearcm.simulate.impact import ImpactTrain, impact_sensor_record
 
-from . import __version__
-from .config import Config, SimulateSection, config_hash, resolved
-from .executors import ExecutorSpec, TaskPool
-from .errors import ConfigError, DataError
-from .mcap_io import Recording, Signal, atomic_write_json, write_recording
+from gearcm import __version__
+from gearcm.pipelines.config import Config, SimulateSection, config_hash, resolved
+from gearcm.pipelines.executors import ExecutorSpec, TaskPool
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
+from gearcm.pipelines.common import atomic_write_json
+from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
 
-MANIFEST = "manifest.json"
-LIBRARY = f"gearcm {__version__}"
 
 # Independent random streams of a run (numpy SeedSequence spawn keys).
 _WIND_STREAM = 1
@@ -150,7 +150,8 @@ def torque_series(sim: SimulateSection, seed: int) -> tuple[np.ndarray, np.ndarr
 
         series = turbulent_hss_torque(w.mean_speed, w.turbulence_class, w.duration, w.time_step, seed)
         return series.time, series.hss_torque
-    from .torque_files import TorqueFileError, read_openfast_out, read_torque_csv
+    from gearcm.pipelines.errors import TorqueFileError
+    from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv
 
     try:
         if w.source == "openfast":
@@ -333,21 +334,6 @@ def _simulate_and_write(
     }
 
 
-def _check_output_dir(out: Path, digest: str, force: bool) -> None:
-    manifest = out / MANIFEST
-    if not manifest.exists() or force:
-        return
-    try:
-        previous = json.loads(manifest.read_text())["dataset"]["config_hash"]
-    except (OSError, ValueError, KeyError, TypeError):
-        raise DataError(f"{manifest}: exists but is not a gearcm manifest; choose another --out") from None
-    if previous != digest:
-        raise DataError(
-            f"{out}: holds a dataset of another config (hash {previous[:12]}); "
-            "choose another --out, or pass --force to replace it"
-        )
-
-
 def simulate_dataset(
     config: Config,
     raw_config: bytes,
@@ -366,7 +352,7 @@ def simulate_dataset(
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory; expected a directory for the dataset")
     digest = config_hash(config)
-    _check_output_dir(out, digest, force)
+    check_dataset_dir(out, digest, force)
     out.mkdir(parents=True, exist_ok=True)
     planned = plan_recordings(config)
     # One turbulent torque series per realisation, shared by all its scenarios.

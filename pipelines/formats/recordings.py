@@ -54,20 +54,13 @@ from typing import Annotated, Callable, Optional
 import numpy as np
 import typer
 
-from . import __version__
-from .errors import BatchFailures, ConfigError, DataError
-from .config import section_hash
-from .torque_files import first_non_increasing, header_and_delimiter, locate_column, read_text
-from .mcap_io import (
-    DatasetFileError,
-    Recording,
-    Signal,
-    _wrap_errors,
-    atomic_write_json,
-    open_mcap_reader,
-    sha256_file,
-    write_recording,
-)
+from gearcm import __version__
+from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError
+from gearcm.pipelines.common import section_hash
+from gearcm.pipelines.formats.torque import first_non_increasing, header_and_delimiter, locate_column, read_text
+from gearcm.pipelines.errors import DatasetFileError
+from gearcm.pipelines.formats.mcap import Recording, Signal, _wrap_errors, open_mcap_reader, write_recording
+from gearcm.pipelines.common import atomic_write_json, sha256_file
 
 __all__ = [
     "FORMATS",
@@ -750,7 +743,7 @@ def recording_metadata(row: IndexRow, signal: SourceSignal, options: ImportOptio
 
 def _import_row(row: IndexRow, options: ImportOptions, out: Path, digest: str, index_attachment: tuple[str, bytes]) -> dict:
     """Read, convert and write one recording; returns its manifest entry."""
-    from .simulate_stage import LIBRARY
+    from gearcm.pipelines.formats.manifest import LIBRARY
 
     target = out / f"{row.recording_id}.mcap"
     if target.exists() and row.source.exists() and target.resolve() == row.source.resolve():
@@ -794,7 +787,7 @@ def import_dataset(
     :class:`ImportFailures` after importing the other rows (ConfigErrors still stop at
     once: they concern every row).
     """
-    from .simulate_stage import MANIFEST, _check_output_dir
+    from gearcm.pipelines.formats.manifest import MANIFEST, check_dataset_dir as _check_output_dir
 
     index_csv, out = Path(index_csv), Path(out_dir)
     rows, raw = read_index(index_csv)

@@ -38,9 +38,9 @@ from gearcm.simulate.impact import (
 from gearcm.simulate.impact_core import EV_IMPACT
 from gearcm.simulate.params import TimeGrid
 
-from .config import Config, load_config, parse_config
-from .errors import ConfigError
-from .mcap_io import atomic_output, atomic_write_json
+from gearcm.pipelines.config import Config, load_config, parse_config
+from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.common import atomic_output, atomic_write_json
 
 SUMMARY = "dynamics.json"
 Progress = Callable[[int, int, str], None]
@@ -371,7 +371,7 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         "event_names": {str(k): v for k, v in EVENT_NAMES.items()},
         "elapsed_s": time.perf_counter() - started,
     }
-    from .report import json_safe  # the report module pulls in pandas; only needed here
+    from gearcm.pipelines.common import json_safe  # the report module pulls in pandas; only needed here
 
     summary = json_safe(summary)
     atomic_write_json(out / SUMMARY, summary)

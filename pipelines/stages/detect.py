@@ -26,10 +26,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from . import __version__
-from .config import DetectSection, load_config
-from .errors import ConfigError, DataError
-from .mcap_io import atomic_output
+from gearcm import __version__
+from gearcm.pipelines.config import DetectSection, load_config
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.common import atomic_output
+from gearcm.detect.features import feature_columns
+from gearcm.pipelines.formats.tables import read_table
 
 MODEL_FORMAT = "gearcm-model/1"
 
@@ -41,19 +43,7 @@ def load_detect_section(path: str | Path | None) -> DetectSection:
 # --------------------------------------------------------------------------- helpers
 
 
-def read_table(features_path):
-    """A features table and its provenance; DataError when unreadable or empty."""
-    from .features_stage import read_features
-
-    frame, provenance = read_features(features_path)
-    if len(frame) == 0:
-        raise DataError(f"{features_path}: the features table has no rows")
-    return frame, provenance
-
-
 def _schema(frame) -> list[list[str]]:
-    from .features_stage import feature_columns
-
     return [[c, str(frame[c].dtype)] for c in feature_columns(frame)]
 
 

@@ -1,0 +1,3 @@
+from gearcm.pipelines.cli import main
+
+main()

@@ -1,0 +1,105 @@
+"""``gearcm detect train``, ``apply`` and ``evaluate``."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from gearcm.pipelines.errors import DataError
+
+from gearcm.pipelines.cli.app import app, print_verdict_table, user_errors
+
+
+detect_app = typer.Typer(no_args_is_help=True, help="Train, apply and evaluate damage detectors on a features table.")
+app.add_typer(detect_app, name="detect")
+
+FeaturesArg = Annotated[Path, typer.Argument(metavar="FEATURES", help="A features table (features.parquet).")]
+
+
+@detect_app.command("train")
+@user_errors
+def detect_train(
+    features_table: FeaturesArg,
+    config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (joblib).")],
+    detector: Annotated[str, typer.Option("--detector", help="Detector name, e.g. logistic, threshold.")] = "logistic",
+    feature_set: Annotated[str, typer.Option("--feature-set", help="Feature set: mrdmd, wavelet, fourier, tsa, emd, all, a+b.")] = "wavelet",
+) -> None:
+    """Fit one detector on every window of FEATURES and save it as a model file."""
+    from gearcm.pipelines.stages.detect import load_detect_section, train_model
+
+    section = load_detect_section(config)
+    summary = train_model(features_table, section, out, detector=detector, feature_set=feature_set)
+    t = summary["training"]
+    typer.echo(
+        f"wrote {out}: {detector} on {feature_set} ({len(summary['columns'])} features), trained on "
+        f"{t['n_windows']} windows of {t['n_recordings']} recordings "
+        f"({t['n_cracked_windows']} cracked, {t['n_healthy_windows']} healthy)"
+    )
+
+
+@detect_app.command("apply")
+@user_errors
+def detect_apply(
+    model: Annotated[Path, typer.Argument(help="A model file from `gearcm detect train`.")],
+    features_table: FeaturesArg,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the verdicts as JSON.")] = False,
+) -> None:
+    """Verdict per recording of FEATURES, with the features that drove it."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from gearcm.pipelines.stages.detect import apply_model
+    from gearcm.pipelines.common import json_safe
+
+    verdicts = apply_model(model, features_table)
+    if as_json:
+        rows = json_safe(verdicts.to_dict("records"))
+        typer.echo(json.dumps(rows, indent=2, sort_keys=True))
+        return
+    table = Table(title=f"{features_table} with {model}")
+    columns = ["recording", "verdict", "flagged", "score", "drivers"]
+    if "label.health" in verdicts.columns:
+        columns.insert(1, "label")
+    for column in columns:
+        table.add_column(column, overflow="fold", no_wrap=column in ("verdict", "flagged"))
+    for r in verdicts.to_dict("records"):
+        color = "red" if r["verdict"] == "cracked" else "green"
+        cells = [r["recording_id"], f"[{color}]{r['verdict']}[/]", f"{r['flagged_fraction']:.0%} of {r['n_windows']}",
+                 f"{r['score']:+.3g}", r["drivers"]]
+        if "label.health" in verdicts.columns:
+            cells.insert(1, str(r["label.health"]))
+        table.add_row(*cells)
+    Console().print(table)
+
+
+@detect_app.command("evaluate")
+@user_errors
+def detect_evaluate(
+    features_table: FeaturesArg,
+    config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Directory for report.json, report.md, report.html.")],
+    dataset: Annotated[
+        Optional[Path], typer.Option("--dataset", help="The MCAP dataset, for the signal figures.")
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel (feature set, detector) tasks.")] = 1,
+) -> None:
+    """Evaluate detectors x feature sets x protocols and write the reports."""
+    from gearcm.pipelines.formats.tables import read_table
+    from gearcm.pipelines.stages.detect import evaluate_features, load_detect_section
+    from gearcm.pipelines.report import summarise, write_report
+
+    section = load_detect_section(config)
+    if dataset is not None and not dataset.is_dir():
+        raise DataError(f"{dataset}: --dataset is not a directory")
+    frame, provenance = read_table(features_table)
+    started = time.perf_counter()
+    result = evaluate_features(features_table, section, frame=frame, n_jobs=jobs)
+    target = write_report(out, result, frame, provenance, dataset_dir=dataset,
+                          components_dir=features_table.parent / "components")
+    print_verdict_table(summarise(result), f"{time.perf_counter() - started:.1f} s")
+    typer.echo(f"wrote {target} (and report.json, report.md in {out})")
