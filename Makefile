@@ -3,8 +3,11 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check -q
+# pytest-xdist: one worker per core. --dist loadgroup hands out single tests, but keeps the
+# tests marked xdist_group(name) together on one worker, in file order (tests/test_build.py).
+PYTEST := $(PY) -m pytest -q -n auto --dist loadgroup
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(VENV)/.base: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,8 +21,19 @@ $(VENV)/.dev: $(VENV)/.base
 demo: $(VENV)/.base
 	$(VENV)/bin/gearcm run configs/paper.toml --out runs/paper
 
+# every test
 test: $(VENV)/.dev
-	$(PY) -m pytest -q
+	$(PYTEST)
+
+# the unit tests: no slow, cli, resume, dask, postgres or chromium test (pyproject.toml markers)
+test-fast: $(VENV)/.dev
+	$(PYTEST) -m "not slow"
+
+# ruff on everything, the formatter's check on the formatted packages, mypy as [tool.mypy] says
+lint: $(VENV)/.dev
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check simulate features detect gearcm
+	$(VENV)/bin/mypy
 
 bench: $(VENV)/.dev
 	$(PY) bench/simulate.py

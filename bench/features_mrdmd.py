@@ -123,9 +123,9 @@ def child_pydmd(args) -> dict:
             mr = MrDMD(DMD(svd_rank=rank, exact=True), max_level=args.levels - 1, max_cycles=1).fit(X)
         wall = time.perf_counter() - t0
         out = dict(wall_s=wall, peak_rss_mb=_rss_mb(), baseline_rss_mb=base,
-                   modes_per_level=[int(sum(mr.dmd_tree[l, b].eigs.size for b in range(2**l))) for l in range(args.levels)])
+                   modes_per_level=[int(sum(mr.dmd_tree[lv, b].eigs.size for b in range(2**lv))) for lv in range(args.levels)])
         if args.dump:
-            np.save(args.dump, np.concatenate([np.asarray(mr.dmd_tree[l, b].eigs) for l in range(args.levels) for b in range(2**l)]))
+            np.save(args.dump, np.concatenate([np.asarray(mr.dmd_tree[lv, b].eigs) for lv in range(args.levels) for b in range(2**lv)]))
         return out
     except MemoryError as exc:
         import traceback
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
     if args.quick:
         return 0
 
-    print(f"\n[2] PyDMD MrDMD (dense snapshots, svd_rank=0, exact=True, max_level=7) vs ours, same signal and delay")
+    print("\n[2] PyDMD MrDMD (dense snapshots, svd_rank=0, exact=True, max_level=7) vs ours, same signal and delay")
     for size in REDUCED:
         m, d = size["m"], size["d"]
         print(f"    m = {m:,}, d = {d:,}, n = {m - d + 1:,}:")
@@ -255,7 +255,7 @@ def main(argv=None) -> int:
     for f in (fa, fb):
         f.unlink(missing_ok=True)
 
-    print(f"\n[4] PyDMD at Table 5 size")
+    print("\n[4] PyDMD at Table 5 size")
     print("    " + pydmd_table5_estimate(m5, d5).replace("\n", "\n    "))
     avail = 0.0
     try:

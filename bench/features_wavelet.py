@@ -18,16 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pywt
 
-ROOT = Path(__file__).resolve().parents[1]
-
-from gearcm.features.hankel import delay_embedding  # noqa: E402
+from gearcm.features.hankel import delay_embedding
 from gearcm.features.levels import level_features
 from gearcm.features.wavelet import (
     WaveletParams,
@@ -36,6 +33,8 @@ from gearcm.features.wavelet import (
     plan_embedded_wavelet,
     wavelet_components,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FS = 66_666.67
 F_SHAFT = 30.0003  # effective speed of the Table 5 row (15 fs / d)

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     names = args.target or list(TARGETS)
     if "importers-text" in names and not importer_readers()[1]:
         names.remove("importers-text")
-        print("importers-text: skipped (no pipelines.importers)")
+        print("importers-text: skipped (no gearcm.pipelines.formats.recordings readers)")
     total = Counter()
     failed = False
     with tempfile.TemporaryDirectory(prefix="gearcm-fuzz-") as tmp:

@@ -18,18 +18,16 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
+import numpy as np
+from scipy.integrate import solve_ivp
 
-import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
-
-from gearcm.pipelines.config import load_config  # noqa: E402
-from gearcm.simulate.impact import ImpactTrain, impact_grid, poincare_sweep, simulate_impact_train  # noqa: E402
-from gearcm.simulate.impact_core import CHATTER_TAU  # noqa: E402
-from gearcm.simulate.params import TimeGrid  # noqa: E402
+from gearcm.pipelines.config import load_config
+from gearcm.simulate.impact import ImpactTrain, impact_grid, poincare_sweep, simulate_impact_train
+from gearcm.simulate.impact_core import CHATTER_TAU
+from gearcm.simulate.params import TimeGrid
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
@@ -74,7 +72,7 @@ def peer_run(train: ImpactTrain, periods: int, rtol: float = 1e-9) -> tuple[floa
             ev = [lambda t, y, te=stuck_end: te - t]
         for f in ev:
             f.terminal, f.direction = True, -1
-        sol = solve_ivp(lambda t, y: field(t, y, mode), (t, t_end), y, method="DOP853", events=ev, rtol=rtol,
+        sol = solve_ivp(lambda t, y, mode=mode: field(t, y, mode), (t, t_end), y, method="DOP853", events=ev, rtol=rtol,
                         atol=rtol * 1e-6, max_step=train.mesh_period / 4)
         t, y = sol.t[-1], sol.y[:, -1].copy()
         if sol.status != 1:
@@ -152,7 +150,7 @@ def main() -> None:
     print(f"gearcm single-speed serial: {ours_time / len(probe) * 1e3:.3f} ms per mesh period")
     print(f"ratio (peer / gearcm), serial per mesh period: {peer_time / ours_time:.0f}x; "
           f"sweep wall time: {peer_sweep / (os.cpu_count() or 1) / ours:.0f}x")
-    print("accuracy after %d mesh periods, |z - z_ref| / b (ref: gearcm at 64 steps per natural period):" % probe_periods)
+    print(f"accuracy after {probe_periods} mesh periods, |z - z_ref| / b (ref: gearcm at 64 steps per natural period):")
     for rpm, e_ours, e_peer, i_ours, i_peer in rows:
         print(f"  {rpm:8.0f} r/min  gearcm {e_ours:.2e}  peer {e_peer:.2e}  impacts gearcm {i_ours} peer {i_peer}")
     print("(chaotic speeds diverge after enough periods in any two solvers; compare the periodic ones)")

@@ -263,7 +263,7 @@ def solve_segmented_dop853(case: Case, rtol: float, atol: float):
         dk, df = (k_list[k + 1] - k0) / step, (f_list[k + 1] - f0) / step
         s = 0.0
         while True:
-            def rhs(s_, y, d=domain):
+            def rhs(s_, y, d=domain, k0=k0, f0=f0, dk=dk, df=df):
                 xx, vv = y.tolist()
                 fx = xx - b if d == 1 else (xx + b if d == -1 else 0.0)
                 return (vv, f0 + df * s_ - zeta2 * vv - (k0 + dk * s_) * fx)
@@ -346,10 +346,11 @@ def part_reference(cases: dict[str, Case], repeats: int) -> None:
         for health in ("healthy", "cracked"):
             case = cases[health]
             case.integrate(substeps)  # warm
-            wall, (_, _, acc, switches) = best_of(lambda: case.integrate(substeps), repeats)
+            wall, (_, _, acc, switches) = best_of(lambda case=case, substeps=substeps: case.integrate(substeps), repeats)
             groups, crack_ = case.meta["groups"], case.meta["crack"]
             grid = TimeGrid(case.grid.step, case.grid.n_samples, substeps)
-            wall_full, _ = best_of(lambda: simulate_gear_pair(groups, grid, crack_, None), max(3, repeats // 4))
+            wall_full, _ = best_of(lambda groups=groups, grid=grid, crack_=crack_: simulate_gear_pair(groups, grid, crack_, None),
+                                   max(3, repeats // 4))
             total += wall
             value = rms(acc[case.keep])
             table.add_row(
@@ -390,7 +391,7 @@ def part_peer(cases: dict[str, Case], args) -> None:
     gearcm_wall: dict[int, float] = {}
     for substeps in GEARCM_SUBSTEPS:
         case.integrate(substeps)
-        wall, (_, _, acc, _) = best_of(lambda: case.integrate(substeps), args.repeats)
+        wall, (_, _, acc, _) = best_of(lambda substeps=substeps: case.integrate(substeps), args.repeats)
         dev = float(np.max(np.abs(acc[keep] - a_ref)))
         gearcm_dev[substeps], gearcm_wall[substeps] = dev, wall
         rows.append(Row("gearcm RK4", f"substeps={substeps}", wall, args.repeats, dev, rms(acc[keep])))
@@ -478,7 +479,7 @@ def part_peer(cases: dict[str, Case], args) -> None:
         say(f"   running RK45 rtol={rtol:g} atol={atol:g} ...")
         try:
             t0 = time.perf_counter()
-            acc, nfev = run_capped(lambda: solve_peer(case, rhs, "RK45", rtol, atol), args.cap)
+            acc, nfev = run_capped(lambda rtol=rtol, atol=atol: solve_peer(case, rhs, "RK45", rtol, atol), args.cap)
             wall = time.perf_counter() - t0
             n = 1
             if wall < 3.0:
@@ -561,8 +562,9 @@ def wind_available() -> tuple[bool, str]:
         return False, "simulate/wind.py is missing"
     try:
         module = importlib.import_module("gearcm.simulate.wind")
-        getattr(module, "turbulent_hss_torque")
-    except Exception as error:  # noqa: BLE001 - any failure means the turbulent runs cannot go
+        if not hasattr(module, "turbulent_hss_torque"):
+            raise AttributeError("no turbulent_hss_torque")
+    except Exception as error:  # any failure means the turbulent runs cannot go
         return False, f"simulate.wind does not import: {type(error).__name__}: {error}"
     return True, ""
 

@@ -1,7 +1,8 @@
 """Damage detectors with one contract: score, verdict, explanation.
 
-Every detector is a scikit-learn estimator (parameters stored verbatim in ``__init__``,
-validated in ``fit``; ``clone`` and ``get_params`` work) with
+Every detector is a scikit-learn binary classifier (parameters stored verbatim in
+``__init__``, validated in ``fit``; ``clone`` and ``get_params`` work; ``classes_ = [0, 1]``;
+scikit-learn's estimator checks run on each in tests/test_detector_estimator_checks.py) with
 
 - ``fit(X, y=None, groups=None)``: X (n, p) array or DataFrame (column names are then the
   feature names), y (n,) with 1 = cracked, 0 = healthy, groups (n,) physical-recording keys
@@ -58,8 +59,9 @@ import numpy as np
 import pandas as pd
 from scipy import sparse
 from scipy.stats import rankdata
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import IsolationForest, RandomForestClassifier
+from sklearn.exceptions import NotFittedError
 from sklearn.impute import SimpleImputer
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import GroupKFold, KFold
@@ -67,6 +69,9 @@ from sklearn.neighbors import LocalOutlierFactor
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC, OneClassSVM
+from sklearn.utils import Tags
+from sklearn.utils.multiclass import type_of_target
+from sklearn.utils.validation import column_or_1d
 
 __all__ = [
     "Detector",
@@ -103,6 +108,18 @@ def _imputer() -> SimpleImputer:
 
 def _kept_mask(imputer: SimpleImputer) -> np.ndarray:
     return ~np.isnan(np.asarray(imputer.statistics_, dtype=float))
+
+
+def _target_kind(y: np.ndarray) -> str:
+    """What a rejected y holds, for the error message ("a continuous target", "the labels [1, 2]")."""
+    try:
+        with np.errstate(invalid="ignore"):
+            kind = type_of_target(y, input_name="y")
+    except ValueError as error:  # NaN or infinite labels, or an unrecognised type
+        return str(error).rstrip(".")
+    if kind == "binary":
+        return f"the labels {sorted(np.unique(y).tolist())}"
+    return f"a {kind} target"
 
 
 # --------------------------------------------------------------------------- thresholds
@@ -145,8 +162,12 @@ def youden_threshold(scores, y) -> float:
 # --------------------------------------------------------------------------- base class
 
 
-class Detector(BaseEstimator):
+class Detector(ClassifierMixin, BaseEstimator):
     """Common base: input validation, decision_function, predict, explain (module docstring).
+
+    A binary classifier for scikit-learn (``classes_ = [0, 1]``, ``score`` is the accuracy
+    of ``predict``; scorers such as "roc_auc" use ``decision_function``). Labels keep their
+    meaning, 0 = healthy and 1 = cracked: other label values are refused, not mapped.
 
     Subclasses implement ``_fit(X, y, groups)`` (arrays; sets ``threshold_``),
     ``_score(X)`` and ``_contributions(X) -> (n, p)``.
@@ -154,10 +175,28 @@ class Detector(BaseEstimator):
 
     kind: str = "base"
 
+    # set by fit
+    n_features_in_: int
+    feature_names_in_: np.ndarray
+    feature_names_: list[str]
+    classes_: np.ndarray
+    threshold_: float
+
+    def __sklearn_tags__(self) -> Tags:
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.multi_class = False
+        tags.input_tags.allow_nan = True  # NaN and inf are missing values (each class says how it fills them)
+        tags.target_tags.required = self.kind == "supervised"  # the others fit on healthy rows
+        return tags
+
     # -- input handling
     def _matrix(self, X, *, fitting: bool) -> np.ndarray:
         names = None
+        if sparse.issparse(X):
+            raise TypeError(f"{type(self).__name__} does not accept sparse input; pass a dense array (X.toarray())")
         if isinstance(X, pd.DataFrame):
+            if any(dtype.kind == "c" for dtype in X.dtypes):
+                raise ValueError("Complex data not supported: X has complex columns")
             names = [str(c) for c in X.columns]
             if not fitting and hasattr(self, "feature_names_in_") and names != list(self.feature_names_in_):
                 if set(names) >= set(self.feature_names_in_):
@@ -166,14 +205,24 @@ class Detector(BaseEstimator):
                     raise ValueError("X has different feature names from the training data")
             A = X.to_numpy(dtype=np.float64, na_value=np.nan)
         else:
+            if np.iscomplexobj(X):  # the float64 cast would drop the imaginary part
+                raise ValueError("Complex data not supported: X is complex")
             A = np.asarray(X, dtype=np.float64)
         if A.ndim != 2:
-            raise ValueError(f"X must be two-dimensional (n, p), got shape {A.shape}")
+            raise ValueError(
+                f"X must be two-dimensional (n, p), got shape {A.shape}. Reshape your data: "
+                "X.reshape(-1, 1) for one feature or X.reshape(1, -1) for one row"
+            )
         A = A.copy()
         A[~np.isfinite(A)] = np.nan
         if fitting:
-            if A.shape[0] == 0 or A.shape[1] == 0:
-                raise ValueError(f"X must have at least one row and one column, got shape {A.shape}")
+            # no detector can fit one row: each needs two healthy rows, or one of each class
+            if A.shape[0] < 2:
+                raise ValueError(
+                    f"X has {A.shape[0]} sample(s) (shape={A.shape}) while a minimum of 2 is required to fit"
+                )
+            if A.shape[1] == 0:
+                raise ValueError(f"X has 0 feature(s) (shape={A.shape}) while a minimum of 1 is required.")
             self.n_features_in_ = A.shape[1]
             if names is not None:
                 self.feature_names_in_ = np.asarray(names, dtype=object)
@@ -182,9 +231,12 @@ class Detector(BaseEstimator):
             self.feature_names_ = names if names is not None else [f"x{j}" for j in range(A.shape[1])]
         else:
             if not hasattr(self, "threshold_"):
-                raise ValueError(f"{type(self).__name__} is not fitted yet; call fit first")
+                raise NotFittedError(f"{type(self).__name__} is not fitted yet; call fit first")
             if A.shape[1] != self.n_features_in_:
-                raise ValueError(f"X has {A.shape[1]} features, the detector was fitted with {self.n_features_in_}")
+                raise ValueError(
+                    f"X has {A.shape[1]} features, but {type(self).__name__} is expecting "
+                    f"{self.n_features_in_} features as input"
+                )
         return A
 
     @staticmethod
@@ -192,16 +244,22 @@ class Detector(BaseEstimator):
         if y is None:
             return None
         y = np.asarray(y)
+        if y.shape == (n, 1):
+            y = column_or_1d(y, warn=True)  # a one-column table of labels, with a warning
         if y.shape != (n,):
             raise ValueError(f"y must have shape ({n},), got {y.shape}")
         if y.dtype == bool:
             y = y.astype(int)
         try:
-            yi = y.astype(int)
+            with np.errstate(invalid="ignore"):  # NaN labels: refused below, no cast warning first
+                yi = y.astype(int)
+            valid = bool(np.all((yi == 0) | (yi == 1))) and np.array_equal(yi, y.astype(float))
         except (TypeError, ValueError):
-            raise ValueError("y must be 0/1 (1 = cracked)") from None
-        if not np.all((yi == 0) | (yi == 1)) or not np.array_equal(yi, y.astype(float)):
-            raise ValueError("y must be 0/1 (1 = cracked)")
+            valid = False
+        if not valid:
+            raise ValueError(
+                f"Only binary classification is supported: y must be 0/1 (1 = cracked), got {_target_kind(y)}"
+            )
         return yi
 
     @staticmethod
@@ -219,6 +277,7 @@ class Detector(BaseEstimator):
         A = self._matrix(X, fitting=True)
         with _quiet():
             self._fit(A, self._labels(y, A.shape[0]), self._groups(groups, A.shape[0]))
+        self.classes_ = np.array([0, 1])
         return self
 
     def score_samples(self, X) -> np.ndarray:
@@ -297,7 +356,12 @@ class _SupervisedDetector(Detector):
     def _fit(self, A, y, groups) -> None:
         if self.threshold_rule not in ("default", "youden"):
             raise ValueError(f"threshold_rule must be 'default' or 'youden', got {self.threshold_rule!r}")
-        if y is None or np.unique(y).size < 2:
+        if y is None:
+            raise ValueError(
+                f"{type(self).__name__} requires y to be passed, but the target y is None "
+                "(it needs healthy and cracked training rows)"
+            )
+        if np.unique(y).size < 2:
             raise ValueError(f"{type(self).__name__} needs healthy and cracked training rows (y with both classes)")
         self.model_ = self._pipeline()
         self.model_.fit(A, y)
@@ -316,6 +380,7 @@ class LogisticDetector(_SupervisedDetector):
     Pipeline SimpleImputer(median) -> StandardScaler -> LogisticRegression(C,
     class_weight). Default threshold: log-odds 0 (probability 0.5). explain: coefficient x
     standardised value, which with the intercept sums to the log-odds exactly.
+    ``n_iter_``: the solver's iterations (``max_iter`` of them: it did not converge).
     """
 
     def __init__(self, C: float = 1.0, class_weight="balanced", max_iter: int = 2000, threshold_rule: str = "default"):
@@ -332,6 +397,10 @@ class LogisticDetector(_SupervisedDetector):
                 ("model", LogisticRegression(C=self.C, class_weight=self.class_weight, max_iter=self.max_iter)),
             ]
         )
+
+    def _fit(self, A, y, groups) -> None:
+        super()._fit(A, y, groups)
+        self.n_iter_ = int(np.max(self.model_[-1].n_iter_))
 
     def _score(self, A):
         return self.model_.decision_function(A)
@@ -430,7 +499,14 @@ class SVMDetector(_SupervisedDetector):
     feature set to its healthy training median.
     """
 
-    def __init__(self, C: float = 1.0, kernel: str = "rbf", gamma="scale", class_weight="balanced", threshold_rule: str = "default"):
+    def __init__(
+        self,
+        C: float = 1.0,
+        kernel: str = "rbf",
+        gamma="scale",
+        class_weight="balanced",
+        threshold_rule: str = "default",
+    ):
         self.C = C
         self.kernel = kernel
         self.gamma = gamma
@@ -471,7 +547,9 @@ class _NoveltyDetector(Detector):
         H = A[healthy]
         gh = None if groups is None else groups[healthy]
         if H.shape[0] < self._min_rows:
-            raise ValueError(f"{type(self).__name__} needs >= {self._min_rows} healthy training rows, got {H.shape[0]}")
+            raise ValueError(
+                f"{type(self).__name__} needs >= {self._min_rows} healthy (class 0) training rows, got {H.shape[0]}"
+            )
         self.reference_ = np.nanmedian(np.where(np.isnan(H).all(axis=0), 0.0, H), axis=0)
         splits = self._calibration_splits(H, gh) if self.calibration == "cross_fit" else []
         self.calibration_used_ = "cross_fit" if splits else "in_sample"
@@ -541,6 +619,12 @@ class IsolationForestDetector(_NoveltyDetector):
     other detectors; a shift in all features: AUC 1).
     """
 
+    def __sklearn_tags__(self) -> Tags:
+        tags = super().__sklearn_tags__()
+        # the saturation above: in scikit-learn's two-blob check it flags 27 % of the second blob
+        tags.classifier_tags.poor_score = True
+        return tags
+
     def __init__(
         self,
         n_estimators: int = 100,
@@ -560,7 +644,9 @@ class IsolationForestDetector(_NoveltyDetector):
         self.calibration_folds = calibration_folds
 
     def _fit_model(self, H, n_estimators: int | None = None, seed_offset: int = 0) -> Pipeline:
-        seed = self.random_state + seed_offset if isinstance(self.random_state, (int, np.integer)) else self.random_state
+        seed = (
+            self.random_state + seed_offset if isinstance(self.random_state, (int, np.integer)) else self.random_state
+        )
         forest = IsolationForest(
             n_estimators=int(n_estimators or self.n_estimators),
             max_samples=self.max_samples,
@@ -646,7 +732,13 @@ class MahalanobisDetector(_NoveltyDetector):
     (robust-z-like) units, which may be negative for correlated features.
     """
 
-    def __init__(self, covariance: str = "ledoit_wolf", false_alarm_rate: float = 0.05, calibration: str = "cross_fit", calibration_folds: int = 3):
+    def __init__(
+        self,
+        covariance: str = "ledoit_wolf",
+        false_alarm_rate: float = 0.05,
+        calibration: str = "cross_fit",
+        calibration_folds: int = 3,
+    ):
         self.covariance = covariance
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
@@ -725,7 +817,13 @@ class LOFDetector(_NoveltyDetector):
     explain: occlusion.
     """
 
-    def __init__(self, n_neighbors: int = 20, false_alarm_rate: float = 0.05, calibration: str = "cross_fit", calibration_folds: int = 3):
+    def __init__(
+        self,
+        n_neighbors: int = 20,
+        false_alarm_rate: float = 0.05,
+        calibration: str = "cross_fit",
+        calibration_folds: int = 3,
+    ):
         self.n_neighbors = n_neighbors
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
@@ -770,6 +868,13 @@ class ThresholdDetector(Detector):
 
     kind = "threshold"
 
+    def __sklearn_tags__(self) -> Tags:
+        tags = super().__sklearn_tags__()
+        # one feature in one direction: a class that differs in another feature, or lies below
+        # the healthy rows when direction="greater", is not seen (as in scikit-learn's blob check)
+        tags.classifier_tags.poor_score = True
+        return tags
+
     def __init__(self, feature: str | None = None, direction: str = "greater", false_alarm_rate: float = 0.05):
         self.feature = feature
         self.direction = direction
@@ -805,12 +910,16 @@ class ThresholdDetector(Detector):
             j = 0
         else:
             if not cracked.any() or not healthy.any():
-                raise ValueError("ThresholdDetector(feature=None) chooses its feature on training data with both classes")
+                raise ValueError(
+                    "ThresholdDetector(feature=None) chooses its feature on training data with both classes"
+                )
             j = self._choose(A, healthy, cracked)
         x = A[:, j]
         h = x[healthy & np.isfinite(x)]
         if h.size < 2:
-            raise ValueError(f"ThresholdDetector needs >= 2 finite healthy training values of its feature, got {h.size}")
+            raise ValueError(
+                f"ThresholdDetector needs >= 2 finite healthy training values of its feature, got {h.size}"
+            )
         med, scale = self._location_scale(h[:, None])
         self.feature_index_ = j
         self.feature_ = self.feature_names_[j]
@@ -917,9 +1026,7 @@ def aggregate_by_recording(frame: pd.DataFrame, scores, verdicts, *, majority: f
     verdicts = np.asarray(verdicts).astype(int)
     if scores.shape != (len(frame),) or verdicts.shape != (len(frame),):
         raise ValueError(f"scores and verdicts must have shape ({len(frame)},)")
-    work = pd.DataFrame(
-        {"recording_id": frame["recording_id"].to_numpy(), "score": scores, "verdict": verdicts}
-    )
+    work = pd.DataFrame({"recording_id": frame["recording_id"].to_numpy(), "score": scores, "verdict": verdicts})
     grouped = work.groupby("recording_id", sort=False)
     out = grouped.agg(
         n_windows=("score", "size"),

@@ -50,8 +50,9 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -155,7 +156,9 @@ def protocol_folds(
         per_class = [np.unique(groups[y == c]).size for c in (0, 1)]
         k = min(int(n_splits), *per_class)
         if k < 2:
-            raise ValueError(f"grouped_cv: needs >= 2 physical groups of each class, got {per_class} (healthy, cracked)")
+            raise ValueError(
+                f"grouped_cv: needs >= 2 physical groups of each class, got {per_class} (healthy, cracked)"
+            )
         splitter = StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed)
         folds = [
             Fold(np.sort(tr), np.sort(te), f"grouped_cv#{i}")
@@ -220,7 +223,7 @@ class DetectorSpec:
     label: str | None = None
 
     @classmethod
-    def of(cls, name: str, label: str | None = None, **params) -> "DetectorSpec":
+    def of(cls, name: str, label: str | None = None, **params) -> DetectorSpec:
         return cls(name, tuple(sorted(params.items())), label)
 
     @property
@@ -254,7 +257,9 @@ class EvaluationParams:
     blas_threads: int | None = 1
 
     def bootstrap(self, protocol: str, family: str) -> BootstrapParams:
-        seed = int(np.random.SeedSequence([self.seed, zlib.crc32(f"{protocol}/{family}".encode())]).generate_state(1)[0])
+        seed = int(
+            np.random.SeedSequence([self.seed, zlib.crc32(f"{protocol}/{family}".encode())]).generate_state(1)[0]
+        )
         return BootstrapParams(n_boot=self.n_boot, seed=seed, ci_level=self.ci_level, far_levels=self.far_levels)
 
 
@@ -350,19 +355,34 @@ def _task(X, y, groups, folds, spec, feature_set, params):
             verdict = np.concatenate([p[4] for p in pooled])
             calibration = np.concatenate([np.full(p[1].size, p[5], dtype=object) for p in pooled])
             score_parts.append(
-                pd.DataFrame({**head, "fold": names, "row": rows, "score": score, "decision": decision,
-                              "verdict": verdict, "calibration": calibration})
+                pd.DataFrame(
+                    {
+                        **head,
+                        "fold": names,
+                        "row": rows,
+                        "score": score,
+                        "decision": decision,
+                        "verdict": verdict,
+                        "calibration": calibration,
+                    }
+                )
             )
             family_of = np.array([fold_family(n) for n in names], dtype=object)
         for family in wanted:
             mask = None if not pooled else (np.ones(rows.size, dtype=bool) if family == "all" else family_of == family)
             if mask is None or not mask.any():
-                failed = {f[4] for f in failures if f[2] == protocol and (family == "all" or fold_family(f[3]) == family)}
+                failed = {
+                    f[4] for f in failures if f[2] == protocol and (family == "all" or fold_family(f[3]) == family)
+                }
                 table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, family))
                 table["reason"] = "no fold could be fitted: " + ("; ".join(sorted(failed))[:300] or "no folds")
             else:
                 table = metric_table(
-                    y[rows[mask]], decision[mask], verdict[mask], groups[rows[mask]], params.bootstrap(protocol, family),
+                    y[rows[mask]],
+                    decision[mask],
+                    verdict[mask],
+                    groups[rows[mask]],
+                    params.bootstrap(protocol, family),
                     blocks=names[mask],
                 )
             metric_parts.append(table.assign(fold=family, **head))
@@ -406,7 +426,13 @@ def evaluate(
     groups = physical_groups(frame, level=params.grouping)
     folds = {
         p: protocol_folds(
-            frame, p, y=yv, groups=groups, n_splits=params.n_splits, n_healthy_splits=params.n_healthy_splits, seed=params.seed
+            frame,
+            p,
+            y=yv,
+            groups=groups,
+            n_splits=params.n_splits,
+            n_healthy_splits=params.n_healthy_splits,
+            seed=params.seed,
         )
         for p in dict.fromkeys(protocols)
     }
@@ -437,18 +463,41 @@ def evaluate(
                 table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, "all"))
                 table["reason"] = f"feature set {fs!r} has no columns in this table"
                 metric_parts.append(table.assign(fold="all", detector=spec.key, feature_set=fs, protocol=protocol))
-    metric_columns = ["detector", "feature_set", "protocol", "fold", "metric", "value", "ci_low", "ci_high",
-                      "n_test_windows", "n_test_groups", "n_boot_valid", "reason"]
-    metrics = pd.concat(metric_parts, ignore_index=True)[metric_columns] if metric_parts else pd.DataFrame(columns=metric_columns)
+    metric_columns = [
+        "detector",
+        "feature_set",
+        "protocol",
+        "fold",
+        "metric",
+        "value",
+        "ci_low",
+        "ci_high",
+        "n_test_windows",
+        "n_test_groups",
+        "n_boot_valid",
+        "reason",
+    ]
+    metrics = (
+        pd.concat(metric_parts, ignore_index=True)[metric_columns]
+        if metric_parts
+        else pd.DataFrame(columns=metric_columns)
+    )
     scores = _scores_table(frame, original_index, score_parts, yv, groups)
     fold_rows = []
     for protocol, fold_list in folds.items():
         for fold in fold_list:
-            fold_rows.append({
-                "protocol": protocol, "fold": fold.name, "n_train": fold.train.size, "n_test": fold.test.size,
-                "n_train_cracked": int(yv[fold.train].sum()), "n_test_cracked": int(yv[fold.test].sum()),
-                "n_train_groups": np.unique(groups[fold.train]).size, "n_test_groups": np.unique(groups[fold.test]).size,
-            })
+            fold_rows.append(
+                {
+                    "protocol": protocol,
+                    "fold": fold.name,
+                    "n_train": fold.train.size,
+                    "n_test": fold.test.size,
+                    "n_train_cracked": int(yv[fold.train].sum()),
+                    "n_test_cracked": int(yv[fold.test].sum()),
+                    "n_train_groups": np.unique(groups[fold.train]).size,
+                    "n_test_groups": np.unique(groups[fold.test]).size,
+                }
+            )
     return EvaluationResult(
         metrics=metrics,
         scores=scores,
@@ -460,8 +509,21 @@ def evaluate(
 
 
 def _scores_table(frame, original_index, parts, y, groups) -> pd.DataFrame:
-    head = ["detector", "feature_set", "protocol", "fold", "row", "index", "recording_id", "group", "y",
-            "score", "decision", "verdict", "calibration"]
+    head = [
+        "detector",
+        "feature_set",
+        "protocol",
+        "fold",
+        "row",
+        "index",
+        "recording_id",
+        "group",
+        "y",
+        "score",
+        "decision",
+        "verdict",
+        "calibration",
+    ]
     labels = [c for c in frame.columns if isinstance(c, str) and c.startswith("label.")]
     if not parts:
         return pd.DataFrame(columns=head + labels)
@@ -499,9 +561,25 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
     (how many scenarios share that healthy physical recording, e.g. 3 -- their healthy
     halves are not independent). Empty without scenario labels.
     """
-    columns = ["detector", "feature_set", "protocol", "internal_setting", "severity_percent", "wind", "scenario",
-               "n_cracked_windows", "n_healthy_windows", "n_cracked_recordings", "detection_rate",
-               "false_alarm_rate", "auc", "same_fold", "healthy_source", "twin_group", "twin_shared_by"]
+    columns = [
+        "detector",
+        "feature_set",
+        "protocol",
+        "internal_setting",
+        "severity_percent",
+        "wind",
+        "scenario",
+        "n_cracked_windows",
+        "n_healthy_windows",
+        "n_cracked_recordings",
+        "detection_rate",
+        "false_alarm_rate",
+        "auc",
+        "same_fold",
+        "healthy_source",
+        "twin_group",
+        "twin_shared_by",
+    ]
     needed = ("label.internal_setting", "label.wind")
     if scores.empty or any(c not in frame.columns for c in needed):
         return pd.DataFrame(columns=columns)
@@ -517,7 +595,9 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
         severity = _severity_values(frame, y_all)
     except ValueError:
         return pd.DataFrame(columns=columns)
-    scenario = frame["label.scenario"].astype(str).to_numpy() if "label.scenario" in frame.columns else np.full(len(frame), "")
+    scenario = (
+        frame["label.scenario"].astype(str).to_numpy() if "label.scenario" in frame.columns else np.full(len(frame), "")
+    )
     setting = frame["label.internal_setting"].astype(str).to_numpy()
     wind = frame["label.wind"].astype(str).to_numpy()
     shared = pd.Series(severity[y_all == 1]).groupby(twins[y_all == 1]).nunique().to_dict()
@@ -539,7 +619,9 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
     rec_codes = pd.factorize(scores["recording_id"])[0]
     order = np.argsort(key_codes, kind="stable")
     bounds = np.flatnonzero(np.r_[True, np.diff(key_codes[order]) != 0, True])
-    scen_order = sorted(range(len(scen_values)), key=lambda i: (scen_values[i][0], scen_values[i][1], scen_values[i][2]))
+    scen_order = sorted(
+        range(len(scen_values)), key=lambda i: (scen_values[i][0], scen_values[i][1], scen_values[i][2])
+    )
     scen_rank = np.empty(len(scen_values), dtype=int)
     scen_rank[scen_order] = np.arange(len(scen_values))
     out = []
@@ -569,17 +651,27 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
                 )
             twin = sorted({twin_values[i] for i in np.unique(twin_codes[cb]) if i >= 0})
             st, sev, w = scen_values[c]
-            out.append({
-                "detector": detector, "feature_set": feature_set, "protocol": protocol,
-                "internal_setting": st, "severity_percent": float(sev), "wind": w,
-                "scenario": ",".join(sorted({scenario[r] for r in rows[cb]})),
-                "n_cracked_windows": int(cb.size), "n_healthy_windows": int(hb.size),
-                "n_cracked_recordings": int(np.unique(rec_codes[cb]).size),
-                "detection_rate": float(verdict[cb].mean()),
-                "false_alarm_rate": float(verdict[hb].mean()) if hb.size else math.nan,
-                "auc": auc, "same_fold": bool(same_fold), "healthy_source": source if hb.size else "none",
-                "twin_group": ",".join(twin), "twin_shared_by": int(max((shared.get(t, 1) for t in twin), default=1)),
-            })
+            out.append(
+                {
+                    "detector": detector,
+                    "feature_set": feature_set,
+                    "protocol": protocol,
+                    "internal_setting": st,
+                    "severity_percent": float(sev),
+                    "wind": w,
+                    "scenario": ",".join(sorted({scenario[r] for r in rows[cb]})),
+                    "n_cracked_windows": int(cb.size),
+                    "n_healthy_windows": int(hb.size),
+                    "n_cracked_recordings": int(np.unique(rec_codes[cb]).size),
+                    "detection_rate": float(verdict[cb].mean()),
+                    "false_alarm_rate": float(verdict[hb].mean()) if hb.size else math.nan,
+                    "auc": auc,
+                    "same_fold": bool(same_fold),
+                    "healthy_source": source if hb.size else "none",
+                    "twin_group": ",".join(twin),
+                    "twin_shared_by": int(max((shared.get(t, 1) for t in twin), default=1)),
+                }
+            )
     return pd.DataFrame(out, columns=columns)
 
 
@@ -621,7 +713,7 @@ def metric_by(
         scores = scores.assign(**{column: frame[column].to_numpy(dtype=object)[scores["row"].to_numpy()]})
     values = scores[column].to_numpy(dtype=object)
     known = ~pd.isna(scores[column]).to_numpy()
-    level_keys = [_sort_key(v) if k else None for v, k in zip(values, known)]
+    level_keys = [_sort_key(v) if k else None for v, k in zip(values, known, strict=True)]
     key_codes, key_uniques = pd.factorize(pd.Series(level_keys, dtype=object))
     y = scores["y"].to_numpy().astype(int)
     decision = scores["decision"].to_numpy(dtype=float)
@@ -629,8 +721,9 @@ def metric_by(
     group = scores["group"].to_numpy(dtype=object)
     fold = scores["fold"].to_numpy(dtype=object) if "fold" in scores.columns else None
     parts = []
-    for keys, block in scores.groupby(list(by), sort=False):
-        keys = keys if isinstance(keys, tuple) else (keys,)
+    for group_key, block in scores.groupby(list(by), sort=False):
+        # one value per column of `by`, of whatever type the column holds
+        keys: tuple[Any, ...] = group_key if isinstance(group_key, tuple) else (group_key,)
         idx = scores.index.get_indexer(block.index)
         codes = key_codes[idx]
         pos_codes = sorted({c for c in codes[(y[idx] == 1) & (codes >= 0)]}, key=lambda c: key_uniques[c])
@@ -646,7 +739,7 @@ def metric_by(
             table.insert(0, "negatives", rule)
             table.insert(0, "level", values[pos[0]])
             table.insert(0, "column", column)
-            for name, value in reversed(list(zip(by, keys))):
+            for name, value in reversed(list(zip(by, keys, strict=True))):
                 table.insert(0, name, value)
             parts.append(table)
     if not parts:
@@ -674,6 +767,10 @@ def evaluate_by_frame(frames: Mapping[object, pd.DataFrame], key: str = "label.s
 
     first = next(iter(results.values()))
     return EvaluationResult(
-        metrics=stack("metrics"), scores=stack("scores"), per_scenario=stack("per_scenario"),
-        folds=stack("folds"), failures=stack("failures"), params=first.params,
+        metrics=stack("metrics"),
+        scores=stack("scores"),
+        per_scenario=stack("per_scenario"),
+        folds=stack("folds"),
+        failures=stack("failures"),
+        params=first.params,
     )

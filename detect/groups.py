@@ -83,7 +83,7 @@ def _health(cracked, health) -> int | None:
 
 
 def _health_values(frame: pd.DataFrame) -> list[int | None]:
-    return [_health(c, h) for c, h in zip(_column(frame, "label.cracked"), _column(frame, "label.health"))]
+    return [_health(c, h) for c, h in zip(_column(frame, "label.cracked"), _column(frame, "label.health"), strict=True)]
 
 
 def cracked_labels(frame: pd.DataFrame) -> np.ndarray:
@@ -118,7 +118,7 @@ def physical_groups(frame: pd.DataFrame, *, level: str = "recording") -> np.ndar
     else:
         ids = _column(frame, "recording_id")
         fallback = _column(frame, "label.recording_id")
-        ids = [a if not _missing(a) else b for a, b in zip(ids, fallback)]
+        ids = [a if not _missing(a) else b for a, b in zip(ids, fallback, strict=True)]
     model = _column(frame, "label.model")
     setting = _column(frame, "label.internal_setting")
     wind = _column(frame, "label.wind")
@@ -132,7 +132,11 @@ def physical_groups(frame: pd.DataFrame, *, level: str = "recording") -> np.ndar
         sev = _number(severity[i])
         if sev is None or sev == "0":
             sev = _number(scenario_severity[i]) if health[i] == 1 else sev
-        if any(_missing(v) for v in base) or health[i] is None or (health[i] == 1 and level == "recording" and sev is None):
+        if (
+            any(_missing(v) for v in base)
+            or health[i] is None
+            or (health[i] == 1 and level == "recording" and sev is None)
+        ):
             if _missing(ids[i]):
                 raise ValueError(f"row {i}: no scenario labels and no recording_id to group by")
             keys[i] = f"recording:{ids[i]}"
@@ -191,9 +195,7 @@ def check_no_leakage(train_groups, test_groups) -> None:
     train_groups, test_groups: the group keys (any hashables) of the training and the test
     rows, e.g. ``groups[train_idx]`` and ``groups[test_idx]``.
     """
-    shared = set(np.asarray(train_groups, dtype=object).tolist()) & set(
-        np.asarray(test_groups, dtype=object).tolist()
-    )
+    shared = set(np.asarray(train_groups, dtype=object).tolist()) & set(np.asarray(test_groups, dtype=object).tolist())
     if shared:
         shown = ", ".join(sorted(map(str, shared))[:5])
         more = f" and {len(shared) - 5} more" if len(shared) > 5 else ""

@@ -219,8 +219,16 @@ def metric_table(y, score, verdict, groups, params: BootstrapParams = BootstrapP
     names = metric_names(params.far_levels)
     if n == 0:
         return pd.DataFrame(
-            {"metric": names, "value": np.nan, "ci_low": np.nan, "ci_high": np.nan, "n_boot_valid": 0,
-             "reason": "empty test set", "n_test_windows": 0, "n_test_groups": 0}
+            {
+                "metric": names,
+                "value": np.nan,
+                "ci_low": np.nan,
+                "ci_high": np.nan,
+                "n_boot_valid": 0,
+                "reason": "empty test set",
+                "n_test_windows": 0,
+                "n_test_groups": 0,
+            }
         )
     codes, G = _codes(groups)
     pos_in = np.bincount(codes, weights=y, minlength=G)

@@ -31,8 +31,20 @@ import pandas as pd
 __all__ = ["SyntheticParams", "synthetic_features"]
 
 _PREFIX = {"mrdmd": "mrdmd", "wavelet": "wavelet", "fourier": "fourier", "tsa": "gcm", "emd": "emd"}
-_FEATURES = ("energy", "energy_share", "rms", "kurtosis", "crest_factor", "sv1", "sv2", "sv3",
-             "dominant_frequency", "mesh_amplitude", "sideband_amplitude", "damage_index")
+_FEATURES = (
+    "energy",
+    "energy_share",
+    "rms",
+    "kurtosis",
+    "crest_factor",
+    "sv1",
+    "sv2",
+    "sv3",
+    "dominant_frequency",
+    "mesh_amplitude",
+    "sideband_amplitude",
+    "damage_index",
+)
 
 
 @dataclass(frozen=True)
@@ -99,7 +111,9 @@ def synthetic_features(params: SyntheticParams = SyntheticParams()) -> pd.DataFr
     offset = {(s, w): rng.normal(0.0, params.setting_sd, p) for s in params.settings for w in params.winds}
     inputs = {
         (s, w, r): rng.normal(0.0, params.recording_sd, p)
-        for s in params.settings for w in params.winds for r in range(params.realisations)
+        for s in params.settings
+        for w in params.winds
+        for r in range(params.realisations)
     }
     healthy_noise = {key: rng.normal(0.0, params.window_sd, (m, p)) for key in inputs}
     rows, blocks = [], []
@@ -117,27 +131,29 @@ def synthetic_features(params: SyntheticParams = SyntheticParams()) -> pd.DataFr
                         blocks.append(values + offset[(s, w)] + inputs[(s, w, r)])
                         recording = f"{scenario}-r{r}-{health}"
                         for k in range(m):
-                            rows.append({
-                                "recording_id": recording,
-                                "window": k,
-                                "start_sample": 1000 * k,
-                                "start_time": 0.015 * k,
-                                "n_samples": 2000,
-                                "delay_samples": 500,
-                                "sample_rate": 66666.67,
-                                "shaft_frequency": 25.0,
-                                "label.recording_id": recording,
-                                "label.scenario": scenario,
-                                "label.health": health,
-                                "label.cracked": "true" if health == "cracked" else "false",
-                                "label.severity_percent": repr(float(sev)) if health == "cracked" else "0.0",
-                                "label.scenario_severity_percent": repr(float(sev)),
-                                "label.internal_setting": s,
-                                "label.wind": w,
-                                "label.realisation": str(r),
-                                "label.model": "gear_pair",
-                                "param.severity": float(sev) if health == "cracked" else 0.0,
-                            })
+                            rows.append(
+                                {
+                                    "recording_id": recording,
+                                    "window": k,
+                                    "start_sample": 1000 * k,
+                                    "start_time": 0.015 * k,
+                                    "n_samples": 2000,
+                                    "delay_samples": 500,
+                                    "sample_rate": 66666.67,
+                                    "shaft_frequency": 25.0,
+                                    "label.recording_id": recording,
+                                    "label.scenario": scenario,
+                                    "label.health": health,
+                                    "label.cracked": "true" if health == "cracked" else "false",
+                                    "label.severity_percent": repr(float(sev)) if health == "cracked" else "0.0",
+                                    "label.scenario_severity_percent": repr(float(sev)),
+                                    "label.internal_setting": s,
+                                    "label.wind": w,
+                                    "label.realisation": str(r),
+                                    "label.model": "gear_pair",
+                                    "param.severity": float(sev) if health == "cracked" else 0.0,
+                                }
+                            )
     X = np.vstack(blocks)
     if params.nan_fraction > 0:
         X[rng.random(X.shape) < params.nan_fraction] = np.nan

@@ -1,0 +1,27 @@
+"""gearcm.features: per-window features of gear vibration (pure library: arrays in, arrays
+and tables out).
+
+- :mod:`.windows`: Table 5 windows (seed 000) and their tiling;
+- :mod:`.hankel`: the time-delay (Hankel) embedding and its matrix-free operator;
+- :mod:`.mrdmd`: multi-resolution DMD (Kutz, Fu & Brunton), :mod:`.wavelet`: the embedded
+  8-level wavelet MRA, :mod:`.levels`: the per-level features of both;
+- :mod:`.spectral`: Fourier mesh and sideband amplitudes; :mod:`.tsa` and
+  :mod:`.indicators`: time-synchronous averaging and gear condition indicators;
+  :mod:`.emd`: empirical mode decomposition;
+- :mod:`.dynamics`: Poincare sections, Lyapunov exponents, regimes (the impact model);
+- :mod:`.methods`: every configured method on a window or a whole signal
+  (:class:`WindowFeatures` with frozen :class:`FeatureParams`).
+"""
+
+from .methods import FEATURE_METHODS, FeatureParams, WindowFeatures, WindowSizeError
+from .windows import WindowSpec, tile_windows, window_size
+
+__all__ = [
+    "FEATURE_METHODS",
+    "FeatureParams",
+    "WindowFeatures",
+    "WindowSizeError",
+    "WindowSpec",
+    "tile_windows",
+    "window_size",
+]

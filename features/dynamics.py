@@ -39,8 +39,9 @@ def poincare_points(samples: np.ndarray, samples_per_period: int, transient_peri
     return samples[idx]
 
 
-def poincare_period(points: np.ndarray, scales: np.ndarray | float, *, max_period: int = 32,
-                    tolerance: float = 1e-4) -> int | None:
+def poincare_period(
+    points: np.ndarray, scales: np.ndarray | float, *, max_period: int = 32, tolerance: float = 1e-4
+) -> int | None:
     """Smallest n <= max_period with |P_{k+n} - P_k| / scale < tolerance for every k.
 
     ``points`` (m, d); ``scales`` (d,) or a scalar makes the coordinates comparable (e.g.
@@ -69,8 +70,15 @@ class Regime:
     exponent_per_period: float
 
 
-def classify_regime(points: np.ndarray, scales: np.ndarray | float, exponent_per_period: float, *,
-                    max_period: int = 32, tolerance: float = 1e-4, chaos_threshold: float = 0.01) -> Regime:
+def classify_regime(
+    points: np.ndarray,
+    scales: np.ndarray | float,
+    exponent_per_period: float,
+    *,
+    max_period: int = 32,
+    tolerance: float = 1e-4,
+    chaos_threshold: float = 0.01,
+) -> Regime:
     """Label from the Poincaré set and the largest Lyapunov exponent (per forcing period).
 
     period-n if the set repeats after n periods (:func:`poincare_period`); otherwise chaotic
@@ -126,8 +134,9 @@ def spectral_peaks(amplitudes: np.ndarray, *, floor_db: float = -40.0) -> np.nda
     return np.flatnonzero(inner) + 1
 
 
-def modulation_frequencies(frequencies: np.ndarray, amplitudes: np.ndarray, mesh_frequency: float, *,
-                           floor_db: float = -40.0, bins: int = 2) -> np.ndarray:
+def modulation_frequencies(
+    frequencies: np.ndarray, amplitudes: np.ndarray, mesh_frequency: float, *, floor_db: float = -40.0, bins: int = 2
+) -> np.ndarray:
     """Spectral peaks (Hz) above the floor that are not mesh harmonics (within ``bins`` bins).
 
     A response periodic at the mesh period has only mesh harmonics; sub-harmonics,
@@ -143,7 +152,7 @@ def modulation_frequencies(frequencies: np.ndarray, amplitudes: np.ndarray, mesh
 
 def waterfall(frequencies: list[np.ndarray], amplitudes: list[np.ndarray], grid: np.ndarray) -> np.ndarray:
     """Spectra of a speed sweep on a common frequency grid (Hz): shape (n_speeds, grid.size)."""
-    return np.vstack([np.interp(grid, f, a, right=0.0) for f, a in zip(frequencies, amplitudes)])
+    return np.vstack([np.interp(grid, f, a, right=0.0) for f, a in zip(frequencies, amplitudes, strict=True)])
 
 
 def bifurcation_data(parameter: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -169,8 +178,9 @@ class StartUp:
     total_impacts: int
 
 
-def start_up_statistics(event_times: np.ndarray, event_kinds: np.ndarray, record_end: float,
-                        hold_time: float) -> StartUp:
+def start_up_statistics(
+    event_times: np.ndarray, event_kinds: np.ndarray, record_end: float, hold_time: float
+) -> StartUp:
     """Statistics of the start-up from the event log (times s, kinds IMPACT/MESH/SEPARATION)."""
     t = np.asarray(event_times, dtype=np.float64)
     kinds = np.asarray(event_kinds)

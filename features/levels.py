@@ -73,11 +73,7 @@ def level_feature_names(
     n_components: int, method: str, *, singular_values: int = 3, last_label: str | None = None
 ) -> list[str]:
     """Keys of :func:`level_features` in order."""
-    feats = (
-        list(_FEATURES_BEFORE_SV)
-        + [f"sv{i}" for i in range(1, singular_values + 1)]
-        + list(_FEATURES_AFTER_SV)
-    )
+    feats = list(_FEATURES_BEFORE_SV) + [f"sv{i}" for i in range(1, singular_values + 1)] + list(_FEATURES_AFTER_SV)
     return [f"{method}.{lab}.{f}" for lab in _labels(n_components, last_label) for f in feats]
 
 
@@ -139,9 +135,10 @@ def hankel_singular_values(
         Xc = np.conj(sfft.rfft(sig, N))
 
         # (H v)[i] = sum_j x[i + j] v[j] and (H^T u)[j] = sum_i x[i + j] u[i] are the same
-        # cross-correlation of x with the vector, read over the first d or n lags
-        def corr(v, length):
-            return sfft.irfft(np.conj(Xc * sfft.rfft(v, N, axis=-1)), N, axis=-1)[:, :length]
+        # cross-correlation of x with the vector, read over the first d or n lags; this row's
+        # spectrum is bound as a default so the closure cannot see a later row's
+        def corr(v, length, spectrum=Xc):
+            return sfft.irfft(np.conj(spectrum * sfft.rfft(v, N, axis=-1)), N, axis=-1)[:, :length]
 
         basis = [_orthonormal_rows(omega)]
         images = []

@@ -14,11 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from .windows import WindowSpec, tile_windows, window_size
+
+if TYPE_CHECKING:
+    from .wavelet import EmbeddedWaveletPlan
 
 __all__ = ["FEATURE_METHODS", "FeatureParams", "WindowFeatures", "WindowSizeError"]
 
@@ -130,9 +133,9 @@ class WindowFeatures:
             raise WindowSizeError(
                 "delay_revolutions",
                 f"{spec.delay_revolutions:g} revolutions give a delay of "
-                f"{self.delay} samples at {sample_rate:g} Hz and {shaft_frequency:g} Hz shaft speed; expected >= 1"
+                f"{self.delay} samples at {sample_rate:g} Hz and {shaft_frequency:g} Hz shaft speed; expected >= 1",
             )
-        self._wavelet_plan = None
+        self._wavelet_plan: EmbeddedWaveletPlan | None = None  # built on first use: about 1 s per size
         if "wavelet" in params.methods:
             from .wavelet import max_levels
 
@@ -141,7 +144,7 @@ class WindowFeatures:
                 raise WindowSizeError(
                     "levels",
                     f"{spec.levels} levels are too deep for windows of {self.length} samples with "
-                    f"delay {self.delay} (at most {limit} with {params.wavelet})"
+                    f"delay {self.delay} (at most {limit} with {params.wavelet})",
                 )
 
     def _wavelet_params(self):
@@ -169,18 +172,9 @@ class WindowFeatures:
         components : dict of str to ndarray
             Per decomposition ("mrdmd", "wavelet"), its level components, shape (L, length).
         """
-        from .levels import level_features
-
         p = self.params
         values: dict[str, float] = {}
         components: dict[str, np.ndarray] = {}
-        common = dict(
-            sample_rate=self.sample_rate,
-            shaft_frequency=self.shaft_frequency,
-            teeth=self.teeth,
-            singular_values=p.singular_values,
-            delay=self.delay,
-        )
         if "mrdmd" in p.methods:
             from .mrdmd import MrDMDParams, mrdmd
 
@@ -193,7 +187,7 @@ class WindowFeatures:
             result = mrdmd(window, self.delay, 1.0 / self.sample_rate, params)
             stack = np.vstack([lv.component for lv in result.levels] + [result.residual])
             components["mrdmd"] = stack
-            values.update(level_features(stack, method="mrdmd", last_label="residual", **common))
+            values.update(self._level_features(stack, "mrdmd", "residual"))
             for lv in result.levels:
                 values[f"mrdmd.{lv.level}.n_modes"] = float(lv.frequency.size)
         if "wavelet" in p.methods:
@@ -204,7 +198,7 @@ class WindowFeatures:
                 self._wavelet_plan = plan_embedded_wavelet(self.length, self.delay, wavelet)
             stack = embedded_wavelet_components(window, self.delay, wavelet, plan=self._wavelet_plan)
             components["wavelet"] = stack
-            values.update(level_features(stack, method="wavelet", last_label="approx", **common))
+            values.update(self._level_features(stack, "wavelet", "approx"))
         if "fourier" in p.methods:
             from .spectral import fourier_features
 
@@ -219,13 +213,29 @@ class WindowFeatures:
                 shaft_angle=shaft_angle,
                 params=TSAParams(points_per_revolution=p.tsa_points_per_revolution),
             )
-            order_filter = OrderFilter(teeth=self.teeth, shaft_harmonics=p.tsa_shaft_harmonics, sidebands=p.tsa_sidebands)
+            order_filter = OrderFilter(
+                teeth=self.teeth, shaft_harmonics=p.tsa_shaft_harmonics, sidebands=p.tsa_sidebands
+            )
             values.update(gear_condition_indicators(tsa.average, order_filter))
         if "emd" in p.methods:
             from .emd import EMDParams, emd_features
 
             values.update(emd_features(window, self.sample_rate, EMDParams(max_imfs=p.emd_max_imfs)))
         return values, components
+
+    def _level_features(self, stack: np.ndarray, method: str, last_label: str) -> dict[str, float]:
+        from .levels import level_features
+
+        return level_features(
+            stack,
+            self.sample_rate,
+            self.shaft_frequency,
+            self.teeth,
+            method=method,
+            singular_values=self.params.singular_values,
+            delay=self.delay,
+            last_label=last_label,
+        )
 
     def windows(
         self, signal: np.ndarray, shaft_angle: np.ndarray | None = None

@@ -99,6 +99,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,7 +148,11 @@ class MrDMDParams:
     def __post_init__(self) -> None:
         if isinstance(self.levels, bool) or not isinstance(self.levels, (int, np.integer)) or self.levels < 1:
             raise ValueError(f"levels must be an integer >= 1, got {self.levels!r}")
-        if not (isinstance(self.max_cycles, (int, float, np.number)) and math.isfinite(self.max_cycles) and self.max_cycles > 0):
+        if not (
+            isinstance(self.max_cycles, (int, float, np.number))
+            and math.isfinite(self.max_cycles)
+            and self.max_cycles > 0
+        ):
             raise ValueError(f"max_cycles must be a finite number > 0, got {self.max_cycles!r}")
         if self.rank is not None and (
             isinstance(self.rank, bool) or not isinstance(self.rank, (int, np.integer)) or self.rank < 1
@@ -424,8 +429,8 @@ class _Fit:
 
     lam: np.ndarray
     amp: np.ndarray
-    modes: object
-    grams: object
+    modes: Callable[[np.ndarray], np.ndarray]
+    grams: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray] | None]
 
 
 def _explicit_fit(lam, phi, x1) -> _Fit:
@@ -434,13 +439,16 @@ def _explicit_fit(lam, phi, x1) -> _Fit:
     return _Fit(lam.astype(np.complex128), amp, lambda mask: np.ascontiguousarray(phi[:, mask]), lambda mask: None)
 
 
-def _fit_implicit(H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path: _AncestorPath, dt: float):
+def _fit_implicit(
+    H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path: _AncestorPath, dt: float
+) -> _Fit | None:
     """DMD of the implicit residual on the sub-sampled columns `cols` (module doc); a _Fit or None."""
     d = H.delay
     p = cols.size - 1
-    K = path.K
     L = path.modes
-    T = path.dynamics(cols, dt) if K else None
+    # the ancestors' dynamics on these columns; None when there are no ancestor modes (K = 0),
+    # and every ancestor correction below is skipped
+    T = path.dynamics(cols, dt) if path.K else None
     if params.solver == "svd":
         if cols.size * d > _SVD_SOLVER_LIMIT:
             raise ValueError(
@@ -448,7 +456,7 @@ def _fit_implicit(H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path
                 f"{d} x {cols.size} residual block, above {_SVD_SOLVER_LIMIT:,} entries; use solver='snapshots'"
             )
         Y = H.columns(cols).astype(np.complex128)
-        if K:
+        if T is not None:
             Y -= L @ T
         U, sigma, Vh = np.linalg.svd(Y[:, :-1], full_matrices=False)
         r = truncation_rank(sigma, d, p, params.rank)
@@ -464,7 +472,7 @@ def _fit_implicit(H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path
         HT = HankelOperator(H.signal[a : a + p + d], p)
         C = HT.gram(np.arange(d))
         C1 = HT.gram(np.arange(1, d + 1), np.arange(d))
-        if K:
+        if T is not None:
             Tx, Ty = T[:, :-1], T[:, 1:]
             TxH = Tx.conj().T
             P = H.matvec_cols(cols[:-1], TxH)
@@ -484,13 +492,13 @@ def _fit_implicit(H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path
         lam, W = np.linalg.eig(atilde)
         phi = C1 @ ((Ur * s2inv[None, :]) @ W) if params.exact else Ur @ W
         x1 = H.columns(cols[:1])[:, 0].astype(np.complex128)
-        if K:
+        if T is not None:
             x1 = x1 - L @ T[:, 0]
         return _explicit_fit(lam, phi, x1)
     # method of snapshots: G = R_c* R_c ((p+1) x (p+1)), R_c = H_c - L T
     G = H.gram(cols)
     A = None
-    if K:
+    if T is not None:
         A = path.correlations(cols)
         AT = A @ T
         G = G - AT - AT.conj().T + T.conj().T @ (path.B @ T)
@@ -511,14 +519,14 @@ def _fit_implicit(H: HankelOperator, cols: np.ndarray, params: MrDMDParams, path
     def modes(mask):
         Ms = M[:, mask]
         phi = H.matvec_cols(cols[src], Ms)
-        if K:
+        if T is not None:
             phi = phi - L @ (T[:, src] @ Ms)
         return np.ascontiguousarray(phi, dtype=np.complex128)
 
     def grams(mask):
         Ms = M[:, mask]
         selfgram = Ms.conj().T @ (G[src, src] @ Ms)
-        if K:
+        if A is not None and T is not None:
             cross = A[src].conj().T @ Ms - path.B @ (T[:, src] @ Ms)
         else:
             cross = np.zeros((0, Ms.shape[1]), dtype=np.complex128)
@@ -537,15 +545,28 @@ def _finish_node(level, index, a, b, step, n_snap, dt, params, lam, amp):
     with np.errstate(divide="ignore", invalid="ignore"):
         omega = np.log(lam) / dt_sub
     slow = np.abs(omega) <= 2 * np.pi * rho
-    node = MrDMDNode(level, index, a, b, step, n_snap, dt_sub, rho, lam.size, _frozen(lam), _frozen(omega),
-                     _frozen(amp), _frozen(slow))
+    node = MrDMDNode(
+        level,
+        index,
+        a,
+        b,
+        step,
+        n_snap,
+        dt_sub,
+        rho,
+        lam.size,
+        _frozen(lam),
+        _frozen(omega),
+        _frozen(amp),
+        _frozen(slow),
+    )
     return node
 
 
 def _assemble(signal, delay, dt, params, n, nodes_per_level, sums, counts) -> MrDMDResult:
     levels = []
     total = np.zeros(signal.size)
-    for lv, (nodes, acc) in enumerate(zip(nodes_per_level, sums), start=1):
+    for lv, (nodes, acc) in enumerate(zip(nodes_per_level, sums, strict=True), start=1):
         comp = acc / counts
         freq, grow, amp, idx = [], [], [], []
         for nd in nodes:
@@ -596,11 +617,21 @@ def mrdmd(signal, delay: int, dt: float, params: MrDMDParams = MrDMDParams()) ->
         step = node_step(w, params)
         cols = np.arange(a, b, step, dtype=np.int64)
         fit = _fit_implicit(H, cols, params, path, dt) if cols.size >= 2 else None
-        node = _finish_node(level, index, a, b, step, cols.size, dt, params,
-                            None if fit is None else fit.lam, None if fit is None else fit.amp)
+        node = _finish_node(
+            level,
+            index,
+            a,
+            b,
+            step,
+            cols.size,
+            dt,
+            params,
+            None if fit is None else fit.lam,
+            None if fit is None else fit.amp,
+        )
         nodes_per_level[level - 1].append(node)
         pushed = False
-        if node.n_slow:
+        if fit is not None and node.n_slow:  # a node without a DMD has no slow modes
             slow = np.asarray(node.slow)
             phi = fit.modes(slow)
             amp, omega = np.asarray(node.amplitudes)[slow], np.asarray(node.omega)[slow]
@@ -673,7 +704,7 @@ def mrdmd_dense(
                     amp = np.linalg.lstsq(phi, X[:, a], rcond=None)[0]
             node = _finish_node(lv, index, a, b, step, cols.size, dt, params, lam, amp)
             nodes.append(node)
-            if node.n_slow:
+            if phi is not None and amp is not None and node.n_slow:  # slow modes need a DMD
                 sl = np.asarray(node.slow)
                 t = np.arange(w) * dt
                 recon[:, a:b] = phi[:, sl] @ (amp[sl, None] * np.exp(node.omega[sl, None] * t[None, :]))
@@ -684,8 +715,9 @@ def mrdmd_dense(
     # _assemble divides by counts; pass averages with unit counts
     result = _assemble(H.signal, d, dt, params, n, nodes_per_level, sums, np.ones(H.n_samples))
     residual = antidiagonal_average(X).real
-    result = MrDMDResult(result.params, result.delay, result.dt, result.n_snapshots, result.levels, _frozen(residual),
-                         result.signal)
+    result = MrDMDResult(
+        result.params, result.delay, result.dt, result.n_snapshots, result.levels, _frozen(residual), result.signal
+    )
     if return_matrices:
         return result, np.stack(recons), X
     return result

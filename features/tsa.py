@@ -145,9 +145,7 @@ def shaft_angle_from_pulses(
         raise ValueError(f"interpolation must be 'pchip' or 'linear', got {interpolation!r}")
     before, after = t < tp[0], t > tp[-1]
     theta[before] = theta_p[0] + (t[before] - tp[0]) * (theta_p[1] - theta_p[0]) / (tp[1] - tp[0])
-    theta[after] = theta_p[-1] + (t[after] - tp[-1]) * (theta_p[-1] - theta_p[-2]) / (
-        tp[-1] - tp[-2]
-    )
+    theta[after] = theta_p[-1] + (t[after] - tp[-1]) * (theta_p[-1] - theta_p[-2]) / (tp[-1] - tp[-2])
     return theta
 
 
@@ -245,7 +243,7 @@ def time_synchronous_average(
         raise ValueError(f"signal must be one-dimensional, got shape {x.shape}")
     if (shaft_angle is None) == (pulse_times is None):
         raise ValueError("give exactly one of shaft_angle and pulse_times")
-    if shaft_angle is None:
+    if pulse_times is not None:
         theta = shaft_angle_from_pulses(pulse_times, x.size, sample_rate, pulses_per_rev)
     else:
         theta = np.asarray(shaft_angle, dtype=float)

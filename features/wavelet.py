@@ -100,8 +100,7 @@ class WaveletParams:
     def __post_init__(self) -> None:
         if self.wavelet not in pywt.wavelist(kind="discrete"):
             raise ValueError(
-                f"wavelet {self.wavelet!r} is not a discrete PyWavelets wavelet "
-                "(see pywt.wavelist(kind='discrete'))"
+                f"wavelet {self.wavelet!r} is not a discrete PyWavelets wavelet (see pywt.wavelist(kind='discrete'))"
             )
         if self.mode not in pywt.Modes.modes:
             raise ValueError(f"mode {self.mode!r} is not one of {pywt.Modes.modes}")
@@ -344,13 +343,13 @@ def _shifted_copies(A: sp.csr_matrix, ref: int, step: int, tol: float) -> np.nda
 
 def _fft_length(n: int) -> int:
     """Smallest of 2^k, 3*2^k, 5*2^k that is >= n (faster in pocketfft than odd smooth sizes)."""
-    best = None
+    sizes = []
     for c in (1, 3, 5):
         k = max(int(np.ceil(np.log2(max(n, 1) / c))), 0)
         while c * 2**k < n:
             k += 1
-        best = c * 2**k if best is None else min(best, c * 2**k)
-    return int(best)
+        sizes.append(c * 2**k)
+    return int(min(sizes))
 
 
 @dataclass(frozen=True)
@@ -432,9 +431,9 @@ def _boundary_group(a_items, r_items, N: int) -> _BoundaryGroup:
     B = len(a_items)
     a = np.zeros((B, W))
     r = np.zeros((B, Wr))
-    for k, ((sa, va), (sr, vr)) in enumerate(zip(a_items, r_items)):
-        a[k, sa - q_lo : sa - q_lo + va.size] = va
-        r[k, sr - p_lo : sr - p_lo + vr.size] = vr
+    for j, ((sa, va), (sr, vr)) in enumerate(zip(a_items, r_items, strict=True)):
+        a[j, sa - q_lo : sa - q_lo + va.size] = va
+        r[j, sr - p_lo : sr - p_lo + vr.size] = vr
     P = _fft_length(2 * W + Wr)
     a_hat = np.conj(sfft.rfft(a, P, axis=-1))
     r_hat = sfft.rfft(r, P, axis=-1)
@@ -472,7 +471,7 @@ def plan_embedded_wavelet(
     N = _fft_length(m)
     analysis, synthesis = _stage_operators(n, params)
     comps = []
-    for c, (A, R) in enumerate(zip(analysis, synthesis)):
+    for c, (A, R) in enumerate(zip(analysis, synthesis, strict=True)):
         level = c + 1 if c < params.levels else params.levels
         step = 2**level
         Rt = R.T.tocsr()
@@ -497,9 +496,7 @@ def plan_embedded_wavelet(
         for side in (left, right):
             if side:
                 groups.append(
-                    _boundary_group(
-                        [_row_support(A, j) for j in side], [_row_support(Rt, j) for j in side], N
-                    )
+                    _boundary_group([_row_support(A, j) for j in side], [_row_support(Rt, j) for j in side], N)
                 )
         if n_int:
             a0 = np.zeros(N)
@@ -558,8 +555,7 @@ def embedded_wavelet_components(
         plan = plan_embedded_wavelet(x.size, delay, params)
     elif (plan.window_length, plan.delay, plan.params) != (x.size, delay, params):
         raise ValueError(
-            f"plan is for m={plan.window_length}, d={plan.delay}, {plan.params}; got "
-            f"m={x.size}, d={delay}, {params}"
+            f"plan is for m={plan.window_length}, d={plan.delay}, {plan.params}; got m={x.size}, d={delay}, {params}"
         )
     m, d, N = plan.window_length, plan.delay, plan.fft_length
     X = sfft.rfft(x, N)
@@ -586,9 +582,7 @@ def embedded_wavelet_components(
             left = _tail(g, x[g.q_lo : g.q_hi])[:, P - (W - 1) :]
             right = _tail(g, x[d + g.q_lo : d + g.q_hi])[:, : W - 1]
             for rows, first in ((left, -(W - 1)), (right, d)):
-                conv = sfft.irfft(
-                    np.sum(sfft.rfft(rows, P, axis=-1) * g.r_hat, axis=0), P
-                )
+                conv = sfft.irfft(np.sum(sfft.rfft(rows, P, axis=-1) * g.r_hat, axis=0), P)
                 corrections.append((first + g.p_lo, conv))
         y = sfft.irfft(total, N)
         for first, conv in corrections:

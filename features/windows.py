@@ -74,16 +74,11 @@ class WindowSpec:
             raise ValueError(f"delay_revolutions must be > 0, got {self.delay_revolutions!r}")
         if (self.extra_samples is None) == (self.extra_seconds is None):
             raise ValueError(
-                "give exactly one of extra_samples and extra_seconds "
-                "(set extra_samples=None to use extra_seconds)"
+                "give exactly one of extra_samples and extra_seconds (set extra_samples=None to use extra_seconds)"
             )
-        if self.extra_samples is not None and (
-            int(self.extra_samples) != self.extra_samples or self.extra_samples < 0
-        ):
+        if self.extra_samples is not None and (int(self.extra_samples) != self.extra_samples or self.extra_samples < 0):
             raise ValueError(f"extra_samples must be an integer >= 0, got {self.extra_samples!r}")
-        if self.extra_seconds is not None and not (
-            math.isfinite(self.extra_seconds) and self.extra_seconds >= 0
-        ):
+        if self.extra_seconds is not None and not (math.isfinite(self.extra_seconds) and self.extra_seconds >= 0):
             raise ValueError(f"extra_seconds must be >= 0, got {self.extra_seconds!r}")
         if int(self.levels) != self.levels or self.levels < 1:
             raise ValueError(f"levels must be a positive integer, got {self.levels!r}")
@@ -114,6 +109,7 @@ def window_size(spec: WindowSpec, sample_rate: float, shaft_frequency: float) ->
     if spec.extra_samples is not None:
         extra = int(spec.extra_samples)
     else:
+        assert spec.extra_seconds is not None  # WindowSpec sets exactly one of the two
         extra = _round_half_up(spec.extra_seconds * sample_rate)
     return delay, delay + extra
 
@@ -124,9 +120,7 @@ def window_seconds(samples: int, sample_rate: float) -> float:
     return samples / sample_rate
 
 
-def implied_shaft_frequency(
-    delay_samples: int, sample_rate: float, delay_revolutions: float = 15.0
-) -> float:
+def implied_shaft_frequency(delay_samples: int, sample_rate: float, delay_revolutions: float = 15.0) -> float:
     """Shaft frequency (Hz) for which a delay of ``delay_revolutions`` revolutions lasts
     ``delay_samples`` samples: delay_revolutions * sample_rate / delay_samples."""
     _check_rate("sample_rate", sample_rate)

@@ -3,13 +3,14 @@ exit code, never a traceback.
 
 ::
 
-    GearcmError                      exit 1 (data) or 2 (usage, config)
+    GearcmError                      exit 1 (data), 2 (usage, config) or 3 (regression)
     +-- ConfigError                  a config file or value; .field is the dotted field
     +-- DataError                    a dataset, recording or input file; .path names it
     |   +-- DatasetFileError         a gearcm dataset file (MCAP, manifest): .path, .reason
     |   +-- TorqueFileError          a torque series file (OpenFAST .out, CSV)
     |   +-- BatchFailures            items of a --keep-going batch that failed
-    +-- RegressionError              (gearcm.pipelines.history) exit 3
+    +-- RegressionError              exit 3: metrics of a history run regressed against the
+                                     previous run (gearcm.pipelines.history); .regressions
 
 The CLI turns any of them into ``error: <message>`` and ``exit_code``; library callers
 catch :class:`GearcmError` or one of its kinds.
@@ -18,12 +19,22 @@ catch :class:`GearcmError` or one of its kinds.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
-__all__ = ["BatchFailures", "ConfigError", "DataError", "DatasetFileError", "GearcmError", "TorqueFileError"]
+__all__ = [
+    "BatchFailures",
+    "ConfigError",
+    "DataError",
+    "DatasetFileError",
+    "GearcmError",
+    "RegressionError",
+    "TorqueFileError",
+]
 
 
 class GearcmError(Exception):
-    """A failure the user can act on. ``exit_code`` 1: bad data; 2: bad usage or config.
+    """A failure the user can act on. ``exit_code`` 1: bad data; 2: bad usage or config;
+    3: a regression.
 
     ``path`` and ``field``, when known, name the file and the (dotted) config field or
     option that the message is about, for callers that act on them rather than print."""
@@ -79,3 +90,18 @@ class BatchFailures(DataError):
         self.failures = failures
         head = f"{source}: {len(failures)} of {total} recordings {action} ({done_note})"
         super().__init__(head + ":\n" + "\n".join(f"  - {message}" for _item, message in failures))
+
+
+class RegressionError(GearcmError):
+    """Metrics of a run fell by more than the allowed delta against the previous run of
+    the same key (:func:`gearcm.pipelines.history.check_regressions`); ``regressions``
+    holds them (:class:`gearcm.pipelines.history.Regression`). Exit code 3.
+
+    The run is recorded before the check, so the message is an alarm, not a failure to
+    store."""
+
+    exit_code = 3
+
+    def __init__(self, message: str, found: Sequence[object]):
+        super().__init__(message)
+        self.regressions = list(found)

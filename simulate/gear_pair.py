@@ -199,7 +199,7 @@ def _harmonic_sum(amplitudes, phases, groups: GearPairGroups, times: np.ndarray 
         return _rotated_harmonic_sum(amplitudes, phases, omega, times.step, times.step, times.n_samples)
     times = np.asarray(times, dtype=np.float64)
     total = np.zeros_like(times)
-    for j, (amp, phase) in enumerate(zip(amplitudes, phases), 1):
+    for j, (amp, phase) in enumerate(zip(amplitudes, phases, strict=True), 1):
         total += amp * np.cos(j * omega * times + phase)
     return total
 

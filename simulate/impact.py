@@ -43,9 +43,39 @@ import numpy as np
 
 from .gear_pair import crack_factor
 from .impact_core import (
-    C3, C4, CHATTER_TAU, CM, EV_ACCUMULATION, EV_GRAZE, EV_IMPACT, EV_MESH, EV_SEPARATION, FIN, FINA, FOUT,
-    FOUTA, GRAZE_SPEED, HALF_BACKLASH, K0, K3, K4, KW, M1, M2, M3, M4, N_PARAMS, PHF, PHM, RESTITUTION, WF, WM,
-    integrate_impact_train, largest_lyapunov_kernel, lyapunov_sweep_kernel, poincare_sweep_kernel,
+    C3,
+    C4,
+    CHATTER_TAU,
+    CM,
+    EV_ACCUMULATION,
+    EV_GRAZE,
+    EV_IMPACT,
+    EV_MESH,
+    EV_SEPARATION,
+    FIN,
+    FINA,
+    FOUT,
+    FOUTA,
+    GRAZE_SPEED,
+    HALF_BACKLASH,
+    K0,
+    K3,
+    K4,
+    KW,
+    M1,
+    M2,
+    M3,
+    M4,
+    N_PARAMS,
+    PHF,
+    PHM,
+    RESTITUTION,
+    WF,
+    WM,
+    integrate_impact_train,
+    largest_lyapunov_kernel,
+    lyapunov_sweep_kernel,
+    poincare_sweep_kernel,
 )
 from .params import GearPairGroups, TimeGrid, ToothCrack
 from .recording import (
@@ -119,9 +149,18 @@ class ImpactTrain:
 
     def __post_init__(self) -> None:
         positive = (
-            "inertia_drive", "inertia_gear1", "inertia_gear2", "inertia_load", "base_radius_gear1",
-            "base_radius_gear2", "mesh_stiffness_mean", "shaft_stiffness_drive", "shaft_stiffness_load",
-            "shaft_speed_rpm", "chatter_tolerance", "fluctuation_order",
+            "inertia_drive",
+            "inertia_gear1",
+            "inertia_gear2",
+            "inertia_load",
+            "base_radius_gear1",
+            "base_radius_gear2",
+            "mesh_stiffness_mean",
+            "shaft_stiffness_drive",
+            "shaft_stiffness_load",
+            "shaft_speed_rpm",
+            "chatter_tolerance",
+            "fluctuation_order",
         )
         for name in positive:
             value = getattr(self, name)
@@ -137,8 +176,14 @@ class ImpactTrain:
             raise ValueError(f"restitution must lie in [0, 1], got {self.restitution!r}")
         if self.teeth_gear1 < 1 or self.teeth_gear2 < 1:
             raise ValueError("teeth_gear1 and teeth_gear2 must be positive integers")
-        for name in ("drive_torque", "load_torque", "drive_fluctuation", "load_fluctuation", "fluctuation_phase",
-                     "mesh_stiffness_phase"):
+        for name in (
+            "drive_torque",
+            "load_torque",
+            "drive_fluctuation",
+            "load_fluctuation",
+            "fluctuation_phase",
+            "mesh_stiffness_phase",
+        ):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite")
 
@@ -147,8 +192,12 @@ class ImpactTrain:
     def masses(self) -> tuple[float, float, float, float]:
         """Line-of-action masses (m1, m2, m3, m4) = (J1/r1^2, J2/r2^2, J3/r1^2, J4/r2^2), kg."""
         r1, r2 = self.base_radius_gear1, self.base_radius_gear2
-        return (self.inertia_gear1 / r1**2, self.inertia_gear2 / r2**2, self.inertia_drive / r1**2,
-                self.inertia_load / r2**2)
+        return (
+            self.inertia_gear1 / r1**2,
+            self.inertia_gear2 / r2**2,
+            self.inertia_drive / r1**2,
+            self.inertia_load / r2**2,
+        )
 
     @property
     def equivalent_mass(self) -> float:
@@ -159,7 +208,8 @@ class ImpactTrain:
     @property
     def line_stiffness(self) -> tuple[float, float]:
         """(k3, k4) = (K3 / r_b1^2, K4 / r_b2^2), N/m."""
-        return self.shaft_stiffness_drive / self.base_radius_gear1**2, self.shaft_stiffness_load / self.base_radius_gear2**2
+        r1, r2 = self.base_radius_gear1, self.base_radius_gear2
+        return self.shaft_stiffness_drive / r1**2, self.shaft_stiffness_load / r2**2
 
     @property
     def damping_coefficients(self) -> tuple[float, float, float]:
@@ -205,11 +255,13 @@ class ImpactTrain:
         k3, k4 = self.line_stiffness
         c3, c4, c = self.damping_coefficients
         # Relative accelerations as a linear map of (S3, P, S4): u'' = F/m3 - (1/m3 + 1/m1) S3 + P/m1 ...
-        a = np.array([
-            [-(1 / m3 + 1 / m1), 1 / m1, 0.0],
-            [1 / m1, -(1 / m1 + 1 / m2), 1 / m2],
-            [0.0, 1 / m2, -(1 / m2 + 1 / m4)],
-        ])
+        a = np.array(
+            [
+                [-(1 / m3 + 1 / m1), 1 / m1, 0.0],
+                [1 / m1, -(1 / m1 + 1 / m2), 1 / m2],
+                [0.0, 1 / m2, -(1 / m2 + 1 / m4)],
+            ]
+        )
         # (S3, P, S4) = diag(k3, k0, k4) q + diag(c3, c, c4) q'  (P without its -k0 b offset).
         stiff = -a @ np.diag([k3, self.mesh_stiffness_mean, k4])
         damp = -a @ np.diag([c3, c, c4])
@@ -232,12 +284,14 @@ class ImpactTrain:
             "mesh_frequency_ratio": 2 * math.pi * self.mesh_frequency / self.pair_frequency,
             "stiffness_modulation": self.mesh_stiffness_amplitude / self.mesh_stiffness_mean,
             "static_deflection_ratio": (self.drive_torque / self.base_radius_gear1)
-            / (self.mesh_stiffness_mean * self.half_backlash) if self.backlash > 0 else math.inf,
+            / (self.mesh_stiffness_mean * self.half_backlash)
+            if self.backlash > 0
+            else math.inf,
             "mesh_damping_ratio": self.damping_ratio_mesh,
             "restitution": self.restitution,
         }
 
-    def with_speed(self, rpm: float) -> "ImpactTrain":
+    def with_speed(self, rpm: float) -> ImpactTrain:
         return replace(self, shaft_speed_rpm=float(rpm))
 
     def packed(self) -> np.ndarray:
@@ -299,7 +353,9 @@ def static_state(train: ImpactTrain) -> np.ndarray:
     return np.array([u, 0.0, z, 0.0, w, 0.0])
 
 
-def impact_grid(train: ImpactTrain, *, min_samples_per_mesh: int = 32, steps_per_natural_period: int = 32) -> tuple[float, int]:
+def impact_grid(
+    train: ImpactTrain, *, min_samples_per_mesh: int = 32, steps_per_natural_period: int = 32
+) -> tuple[float, int]:
     """Integration step (s) and samples per mesh period, an integer so that the stroboscopic
     (Poincaré) samples fall on grid points: N = max(min_samples_per_mesh,
     ceil(T_mesh / (T_min / steps_per_natural_period))), step = T_mesh / N, where T_min is
@@ -383,7 +439,7 @@ def simulate_impact_train(
     store_start: int = 1,
     store_stride: int = 1,
     start_time: float = 0.0,
-    continue_from: "ImpactResponse | None" = None,
+    continue_from: ImpactResponse | None = None,
 ) -> ImpactResponse:
     """Simulate the train on ``grid`` (step in s; samples at k step, k = 1..n).
 
@@ -424,9 +480,19 @@ def simulate_impact_train(
         b = train.half_backlash
         initial_mode = 0 if abs(y0[2]) < b else (1 if y0[2] >= 0 else -1)
     out = integrate_impact_train(
-        p, float(start_time), grid.step, n, int(grid.substeps), y0, int(initial_mode), float(stuck_end0),
+        p,
+        float(start_time),
+        grid.step,
+        n,
+        int(grid.substeps),
+        y0,
+        int(initial_mode),
+        float(stuck_end0),
         np.ascontiguousarray(kfac),
-        np.ascontiguousarray(extra), int(store_start), int(store_stride), int(event_capacity),
+        np.ascontiguousarray(extra),
+        int(store_start),
+        int(store_stride),
+        int(event_capacity),
     )
     states, modes, accel, force, ev_t, ev_kind, ev_v, counters, final, mode, stuck_end = out
     logged = int(counters[2])
@@ -434,18 +500,31 @@ def simulate_impact_train(
     times = start_time + k_index * grid.step
     shaft = 2 * math.pi * train.shaft_frequency
     stiffness = train.mesh_stiffness_mean + train.mesh_stiffness_amplitude * np.cos(
-        train.teeth_gear1 * shaft * times + train.mesh_stiffness_phase)
+        train.teeth_gear1 * shaft * times + train.mesh_stiffness_phase
+    )
     if crack is not None:
         stiffness = stiffness * kfac[k_index]
     torque = train.drive_torque + train.drive_fluctuation * np.cos(
-        train.fluctuation_order * shaft * times + train.fluctuation_phase)
+        train.fluctuation_order * shaft * times + train.fluctuation_phase
+    )
     if drive_torque_extra is not None:
         torque = torque + np.asarray(drive_torque_extra)[k_index]
     return ImpactResponse(
-        times=times, states=states, modes=modes, acceleration=accel, mesh_force=force, stiffness=stiffness,
-        drive_torque=torque, event_times=ev_t[:logged], event_kinds=ev_kind[:logged], event_values=ev_v[:logged],
-        n_events=int(counters[0]), n_impacts=int(counters[1]),
-        final_state=final, final_mode=int(mode), final_stuck_end=float(stuck_end),
+        times=times,
+        states=states,
+        modes=modes,
+        acceleration=accel,
+        mesh_force=force,
+        stiffness=stiffness,
+        drive_torque=torque,
+        event_times=ev_t[:logged],
+        event_kinds=ev_kind[:logged],
+        event_values=ev_v[:logged],
+        n_events=int(counters[0]),
+        n_impacts=int(counters[1]),
+        final_state=final,
+        final_mode=int(mode),
+        final_stuck_end=float(stuck_end),
     )
 
 
@@ -454,7 +533,7 @@ def state_scales(train: ImpactTrain) -> np.ndarray:
     its static value (or the half backlash for z), each velocity by that times w_max."""
     static = static_state(train)
     w_max = train.highest_natural_frequency
-    length = np.array([abs(static[0]), abs(static[2]) , abs(static[4])])
+    length = np.array([abs(static[0]), abs(static[2]), abs(static[4])])
     length = np.maximum(length, max(train.half_backlash, 1e-9))
     return np.array([length[0], length[0] * w_max, length[1], length[1] * w_max, length[2], length[2] * w_max])
 
@@ -476,11 +555,13 @@ def largest_lyapunov_exponent(
     and renormalised once per mesh period over ``periods`` mesh periods after
     ``transient_periods``. Multiply by the mesh period for the exponent per period.
     """
-    step, n = impact_grid(train, min_samples_per_mesh=min_samples_per_mesh,
-                          steps_per_natural_period=steps_per_natural_period)
+    step, n = impact_grid(
+        train, min_samples_per_mesh=min_samples_per_mesh, steps_per_natural_period=steps_per_natural_period
+    )
     y0 = np.zeros(6) if initial_state is None else np.asarray(initial_state, dtype=np.float64)
-    exponent, renorms = largest_lyapunov_kernel(train.packed(), step, n, int(transient_periods), int(periods), y0,
-                                                state_scales(train), float(separation))
+    exponent, renorms = largest_lyapunov_kernel(
+        train.packed(), step, n, int(transient_periods), int(periods), y0, state_scales(train), float(separation)
+    )
     return float(exponent), int(renorms)
 
 
@@ -501,8 +582,9 @@ def poincare_sweep(
     """
     speeds = np.asarray(speeds_rpm, dtype=np.float64)
     params, steps, per, _ = _sweep_inputs(train, speeds, min_samples_per_mesh, steps_per_natural_period)
-    return poincare_sweep_kernel(params, steps, per, int(transient_periods), int(kept_periods), np.zeros(6),
-                                 numba.get_num_threads())
+    return poincare_sweep_kernel(
+        params, steps, per, int(transient_periods), int(kept_periods), np.zeros(6), numba.get_num_threads()
+    )
 
 
 def _sweep_inputs(train: ImpactTrain, speeds: np.ndarray, min_samples_per_mesh: int, steps_per_natural_period: int):
@@ -514,8 +596,9 @@ def _sweep_inputs(train: ImpactTrain, speeds: np.ndarray, min_samples_per_mesh: 
         t = train.with_speed(rpm)
         params[i] = t.packed()
         scales[i] = state_scales(t)
-        steps[i], per[i] = impact_grid(t, min_samples_per_mesh=min_samples_per_mesh,
-                                       steps_per_natural_period=steps_per_natural_period)
+        steps[i], per[i] = impact_grid(
+            t, min_samples_per_mesh=min_samples_per_mesh, steps_per_natural_period=steps_per_natural_period
+        )
     return params, steps, per, scales
 
 
@@ -533,8 +616,17 @@ def lyapunov_sweep(
     Returns exponents (1/s) and renormalisation counts, each (n_speeds,)."""
     speeds = np.asarray(speeds_rpm, dtype=np.float64)
     params, steps, per, scales = _sweep_inputs(train, speeds, min_samples_per_mesh, steps_per_natural_period)
-    return lyapunov_sweep_kernel(params, steps, per, int(transient_periods), int(periods), np.zeros(6), scales,
-                                 float(separation), numba.get_num_threads())
+    return lyapunov_sweep_kernel(
+        params,
+        steps,
+        per,
+        int(transient_periods),
+        int(periods),
+        np.zeros(6),
+        scales,
+        float(separation),
+        numba.get_num_threads(),
+    )
 
 
 def impact_sensor_record(
@@ -570,8 +662,9 @@ def impact_sensor_record(
     applied to F1. ``timing`` as simulate.recording.torque_fluctuation (times in s).
     """
     check_outputs(tuple(outputs))
-    step_max, _ = impact_grid(train, min_samples_per_mesh=min_samples_per_mesh,
-                              steps_per_natural_period=steps_per_natural_period)
+    step_max, _ = impact_grid(
+        train, min_samples_per_mesh=min_samples_per_mesh, steps_per_natural_period=steps_per_natural_period
+    )
     revolution = train.teeth_gear1 * train.mesh_period
     duration = revolutions * revolution
     if sample_rate is None:
@@ -583,20 +676,25 @@ def impact_sensor_record(
         if torque_time is None:
             raise ValueError("torque needs torque_time")
         query = np.concatenate(([0.0], grid.times))
-        fluctuation = torque_fluctuation(torque_time, torque, query, timing=timing, span=duration,
-                                         start_time=start_time)
+        fluctuation = torque_fluctuation(
+            torque_time, torque, query, timing=timing, span=duration, start_time=start_time
+        )
         scale = train.drive_torque / float(np.mean(torque)) if torque_scale is None else torque_scale
         extra = scale * fluctuation
     response = simulate_impact_train(train, grid, crack=crack, drive_torque_extra=extra)
     if not (np.all(np.isfinite(response.states)) and np.all(np.isfinite(response.acceleration))):
         bad = int(np.argmax(~np.isfinite(response.acceleration) | ~np.all(np.isfinite(response.states), axis=1)))
         raise SimulationDiverged(f"{label}: the integration diverged at t = {response.times[bad]:.6g} s")
-    first_sensor, record_samples = kept_sensor_window(grid.n_samples, grid.step, transient_revolutions * revolution,
-                                                      decimation, record_samples)
+    first_sensor, record_samples = kept_sensor_window(
+        grid.n_samples, grid.step, transient_revolutions * revolution, decimation, record_samples
+    )
     keep = slice(first_sensor, first_sensor + record_samples)
     at = np.arange(first_sensor, first_sensor + record_samples) * decimation
-    measured = {"acceleration": response.acceleration, "transmission_error": response.z,
-                "mesh_force": response.mesh_force}
+    measured = {
+        "acceleration": response.acceleration,
+        "transmission_error": response.z,
+        "mesh_force": response.mesh_force,
+    }
     read = {"torque": response.drive_torque, "mesh_stiffness": response.stiffness}
     angle = 2 * math.pi * train.shaft_frequency * response.times[at]
     channels: dict[str, np.ndarray] = {}

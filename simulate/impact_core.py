@@ -41,10 +41,16 @@ round-robin to the threads.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 from numba import njit, prange
-from numba.np.unsafe.ndarray import to_fixed_tuple
+from numba.np.unsafe.ndarray import to_fixed_tuple as _to_fixed_tuple
+
+# numba types the intrinsic by its compile-time signature (typingctx, array, length); in
+# jitted code it is called as (array, length) and gives a tuple of the array's floats
+to_fixed_tuple = cast(Callable[[np.ndarray, int], tuple[float, ...]], _to_fixed_tuple)
 
 # Indices of the packed parameter vector (see ImpactTrain.packed()).
 M1, M2, M3, M4 = 0, 1, 2, 3
@@ -406,8 +412,19 @@ def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_ki
             done += hh
             if (mode == 2 or mode == -2) and t + done >= stuck_end - 1e-15 * (1.0 + abs(stuck_end)):
                 side = mode // 2
-                _, az, _, _ = _field(t + done, y[0], y[1], y[2], y[3], y[4], y[5], 0,
-                                     kf0 + dkf * (t + done - tk), fx0 + dfx * (t + done - tk), p)
+                _, az, _, _ = _field(
+                    t + done,
+                    y[0],
+                    y[1],
+                    y[2],
+                    y[3],
+                    y[4],
+                    y[5],
+                    0,
+                    kf0 + dkf * (t + done - tk),
+                    fx0 + dfx * (t + done - tk),
+                    p,
+                )
                 if side * az > 0.0:
                     mode = side
                     _log(ev_t, ev_kind, ev_v, counters, t + done, EV_MESH, 0.0)
@@ -422,8 +439,7 @@ def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_ki
                 lo = 0.0
                 f_lo = 0.0
         if f_lo > 0.0:
-            theta, ye = _locate(t_now, y, mode, event_kind, event_side, lo, f_lo, hi, f_hi,
-                                kf0, dkf, fx0, dfx, tk, p)
+            theta, ye = _locate(t_now, y, mode, event_kind, event_side, lo, f_lo, hi, f_hi, kf0, dkf, fx0, dfx, tk, p)
         else:
             theta = hi * 1e-12
             ye, _ = _rk4(t_now, theta, y, mode, kf0, dkf, fx0, dfx, tk, p)
@@ -443,8 +459,7 @@ def _advance_events(t, h, y, mode, stuck_end, kf0, dkf, fx0, dfx, p, ev_t, ev_ki
         else:  # the gap closes: impact on flank `side`
             z = side * b
             approach = side * vz
-            _, az, _, _ = _field(t_ev, u, vu, z, vz, w, vw, 0,
-                                 kf0 + dkf * (t_ev - tk), fx0 + dfx * (t_ev - tk), p)
+            _, az, _, _ = _field(t_ev, u, vu, z, vz, w, vw, 0, kf0 + dkf * (t_ev - tk), fx0 + dfx * (t_ev - tk), p)
             closing = side * az
             share2 = m2 / (m1 + m2)
             share1 = m1 / (m1 + m2)
@@ -494,8 +509,21 @@ def _forcing_at(values, k, default):
 
 
 @njit(cache=True)
-def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, stuck_end0, stiffness_factor,
-                           drive_force, store_start, store_stride, event_capacity):
+def integrate_impact_train(
+    packed,
+    t0,
+    step,
+    n_intervals,
+    substeps,
+    y0,
+    mode0,
+    stuck_end0,
+    stiffness_factor,
+    drive_force,
+    store_start,
+    store_stride,
+    event_capacity,
+):
     """Integrate from (y0, mode0) at t0 over n_intervals grid intervals of ``step`` seconds.
 
     ``stuck_end0`` is the end time (s) of a chatter tail in progress (mode +-2), as returned
@@ -544,8 +572,9 @@ def integrate_impact_train(packed, t0, step, n_intervals, substeps, y0, mode0, s
             if clean:
                 y = yn
             else:
-                y, mode, stuck_end = _advance_events(ts, h, y, mode, stuck_end, kfs, dkf, fxs, dfx, p,
-                                                     ev_t, ev_kind, ev_v, counters)
+                y, mode, stuck_end = _advance_events(
+                    ts, h, y, mode, stuck_end, kfs, dkf, fxs, dfx, p, ev_t, ev_kind, ev_v, counters
+                )
         kk = k + 1
         if kk >= store_start and (kk - store_start) % store_stride == 0 and j < n_store:
             te = t0 + kk * step
@@ -570,8 +599,9 @@ def _run_free(p, t, step, n, y, mode, stuck_end, ev_t, ev_kind, ev_v, counters):
         if clean:
             y = yn
         else:
-            y, mode, stuck_end = _advance_events(tk, step, y, mode, stuck_end, 1.0, 0.0, 0.0, 0.0, p,
-                                                 ev_t, ev_kind, ev_v, counters)
+            y, mode, stuck_end = _advance_events(
+                tk, step, y, mode, stuck_end, 1.0, 0.0, 0.0, 0.0, p, ev_t, ev_kind, ev_v, counters
+            )
     return y, mode, stuck_end
 
 
@@ -595,13 +625,20 @@ def largest_lyapunov_kernel(packed, step, samples_per_period, transient_periods,
     counters = np.zeros(3, dtype=np.int64)
     counters_p = np.zeros(3, dtype=np.int64)
     y = (y0[0], y0[1], y0[2], y0[3], y0[4], y0[5])
-    y, mode, stuck = _run_free(p, 0.0, step, transient_periods * samples_per_period, y, 0, 0.0,
-                               ev_t, ev_kind, ev_v, counters)
+    y, mode, stuck = _run_free(
+        p, 0.0, step, transient_periods * samples_per_period, y, 0, 0.0, ev_t, ev_kind, ev_v, counters
+    )
     t = transient_periods * samples_per_period * step
     # Initial perturbation: equal parts along every scaled coordinate.
     unit = d0 / math.sqrt(6.0)
-    yp = (y[0] + unit * scales[0], y[1] + unit * scales[1], y[2] + unit * scales[2],
-          y[3] + unit * scales[3], y[4] + unit * scales[4], y[5] + unit * scales[5])
+    yp = (
+        y[0] + unit * scales[0],
+        y[1] + unit * scales[1],
+        y[2] + unit * scales[2],
+        y[3] + unit * scales[3],
+        y[4] + unit * scales[4],
+        y[5] + unit * scales[5],
+    )
     mode_p = mode
     stuck_p = stuck
     total = 0.0
@@ -613,8 +650,9 @@ def largest_lyapunov_kernel(packed, step, samples_per_period, transient_periods,
     discard = periods // 10
     for period in range(periods + discard):
         y, mode, stuck = _run_free(p, t, step, samples_per_period, y, mode, stuck, ev_t, ev_kind, ev_v, counters)
-        yp, mode_p, stuck_p = _run_free(p, t, step, samples_per_period, yp, mode_p, stuck_p,
-                                        ev_t, ev_kind, ev_v, counters_p)
+        yp, mode_p, stuck_p = _run_free(
+            p, t, step, samples_per_period, yp, mode_p, stuck_p, ev_t, ev_kind, ev_v, counters_p
+        )
         t += samples_per_period * step
         same_events = counters[CT_EVENTS] == counters_p[CT_EVENTS]
         counters_p[CT_EVENTS] = counters[CT_EVENTS]
@@ -634,8 +672,14 @@ def largest_lyapunov_kernel(packed, step, samples_per_period, transient_periods,
             renorms += 1
             t_last = t
         r = d0 / d
-        yp = (y[0] + (yp[0] - y[0]) * r, y[1] + (yp[1] - y[1]) * r, y[2] + (yp[2] - y[2]) * r,
-              y[3] + (yp[3] - y[3]) * r, y[4] + (yp[4] - y[4]) * r, y[5] + (yp[5] - y[5]) * r)
+        yp = (
+            y[0] + (yp[0] - y[0]) * r,
+            y[1] + (yp[1] - y[1]) * r,
+            y[2] + (yp[2] - y[2]) * r,
+            y[3] + (yp[3] - y[3]) * r,
+            y[4] + (yp[4] - y[4]) * r,
+            y[5] + (yp[5] - y[5]) * r,
+        )
     if renorms == 0 or t_last <= t_start:
         return np.nan, 0
     return total / (t_last - t_start), renorms
@@ -661,8 +705,18 @@ def poincare_sweep_kernel(params, steps, samples_per_period, transient_periods, 
     workers = max(1, min(threads, n_cases))
     for c in prange(workers):
         for i in range(c, n_cases, workers):
-            _poincare_case(params[i], steps[i], samples_per_period[i], transient_periods, kept_periods, y0,
-                           points[i], modes[i], impacts, i)
+            _poincare_case(
+                params[i],
+                steps[i],
+                samples_per_period[i],
+                transient_periods,
+                kept_periods,
+                y0,
+                points[i],
+                modes[i],
+                impacts,
+                i,
+            )
     return points, modes, impacts
 
 
@@ -697,6 +751,7 @@ def lyapunov_sweep_kernel(params, steps, samples_per_period, transient_periods, 
     workers = max(1, min(threads, n_cases))
     for c in prange(workers):  # round-robin over the threads, as poincare_sweep_kernel
         for i in range(c, n_cases, workers):
-            exponents[i], renorms[i] = largest_lyapunov_kernel(params[i], steps[i], samples_per_period[i],
-                                                               transient_periods, periods, y0, scales[i], d0)
+            exponents[i], renorms[i] = largest_lyapunov_kernel(
+                params[i], steps[i], samples_per_period[i], transient_periods, periods, y0, scales[i], d0
+            )
     return exponents, renorms

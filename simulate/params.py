@@ -44,9 +44,7 @@ WORKFLOW_LENGTH_SCALE = 1e-4  # m
 
 def _check_harmonics(name: str, amplitudes: tuple, phases: tuple) -> None:
     if len(phases) != len(amplitudes):
-        raise ValueError(
-            f"{name}: {len(amplitudes)} amplitudes but {len(phases)} phases; give one phase per harmonic"
-        )
+        raise ValueError(f"{name}: {len(amplitudes)} amplitudes but {len(phases)} phases; give one phase per harmonic")
     for value in (*amplitudes, *phases):
         if not math.isfinite(value):
             raise ValueError(f"{name}: harmonics must be finite numbers, got {value!r}")
@@ -217,14 +215,16 @@ class GearPairPhysical:
         base_radius_driven: float = WORKFLOW_BASE_RADIUS,
         mean_mesh_stiffness: float = WORKFLOW_MESH_STIFFNESS,
         length_scale: float = WORKFLOW_LENGTH_SCALE,
-    ) -> "GearPairPhysical":
+    ) -> GearPairPhysical:
         """The physical gear pair that has these groups, for a given geometry and stiffness.
 
         Inverts the relations in the module docstring: speed from Omega, torque from F_m,
         backlash from b, STE amplitudes from e_j. Defaults are the workflow's gear pair.
         """
-        m_e = inertia_driving * inertia_driven / (
-            inertia_driving * base_radius_driven**2 + inertia_driven * base_radius_driving**2
+        m_e = (
+            inertia_driving
+            * inertia_driven
+            / (inertia_driving * base_radius_driven**2 + inertia_driven * base_radius_driving**2)
         )
         w_n = math.sqrt(mean_mesh_stiffness / m_e)
         shaft_rad_s = groups.mesh_frequency_ratio * w_n / groups.teeth_driving
@@ -319,7 +319,7 @@ class TimeGrid:
             raise ValueError(f"substeps must be >= 1, got {self.substeps}")
 
     @classmethod
-    def spanning(cls, duration: float, step: float, substeps: int = 1) -> "TimeGrid":
+    def spanning(cls, duration: float, step: float, substeps: int = 1) -> TimeGrid:
         """The grid step, 2 step, ... up to ``duration``, like MATLAB's ``step:step:duration``."""
         n = int(math.floor(duration / step * (1 + 1e-12)))
         return cls(step=step, n_samples=n, substeps=substeps)

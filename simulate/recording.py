@@ -189,9 +189,7 @@ def kept_sensor_window(
     if record_samples is None:
         record_samples = available
     if record_samples > available or record_samples < 1:
-        raise ValueError(
-            f"record_samples={record_samples} but only {available} sensor samples follow the transient"
-        )
+        raise ValueError(f"record_samples={record_samples} but only {available} sensor samples follow the transient")
     return first_sensor, record_samples
 
 
@@ -291,7 +289,6 @@ def run_gear_pair(
         k = int(np.argmax(bad))
         t = response.times[k]
         raise SimulationDiverged(
-            f"{label}: the integration diverged at t = {t:.6g} (dimensionless), "
-            f"{t / physical.natural_frequency:.6g} s"
+            f"{label}: the integration diverged at t = {t:.6g} (dimensionless), {t / physical.natural_frequency:.6g} s"
         )
     return response

@@ -305,9 +305,7 @@ def power_coefficient(
     safe_lam = np.where(positive, lam, 1.0)
     inv_lambda_i = 1.0 / safe_lam - model.c7
     cp = (
-        model.c1
-        * (model.c2 * inv_lambda_i - model.c3 * beta**2 - model.c4)
-        * np.exp(-model.c5 * inv_lambda_i)
+        model.c1 * (model.c2 * inv_lambda_i - model.c3 * beta**2 - model.c4) * np.exp(-model.c5 * inv_lambda_i)
         + model.c6 * lam
     )
     return np.where(positive, np.maximum(cp, 0.0), 0.0)
@@ -318,9 +316,7 @@ def _power_coefficient_scalar(lam: float, beta: float, m: PowerCoefficientModel)
     if lam <= 0.0:
         return 0.0
     inv_lambda_i = 1.0 / lam - m.c7
-    cp = m.c1 * (m.c2 * inv_lambda_i - m.c3 * beta * beta - m.c4) * math.exp(
-        -m.c5 * inv_lambda_i
-    ) + m.c6 * lam
+    cp = m.c1 * (m.c2 * inv_lambda_i - m.c3 * beta * beta - m.c4) * math.exp(-m.c5 * inv_lambda_i) + m.c6 * lam
     return cp if cp > 0.0 else 0.0
 
 
@@ -399,14 +395,14 @@ class NREL5MW:
             _require_positive(name, getattr(self, name))
         cut_in = self.cut_in_rotor_speed_rpm * self.gearbox_ratio
         if not (
-            0.0 <= cut_in
+            0.0
+            <= cut_in
             < self.region2_start_generator_speed_rpm
             < self.region3_start_generator_speed_rpm
             <= self.rated_generator_speed_rpm
         ):
             raise ValueError(
-                "generator-speed thresholds must satisfy cut-in < region-2 start < "
-                "region-3 start <= rated"
+                "generator-speed thresholds must satisfy cut-in < region-2 start < region-3 start <= rated"
             )
         if not 0.0 <= self.minimum_pitch_deg < self.maximum_pitch_deg:
             raise ValueError("pitch range must satisfy 0 <= minimum_pitch_deg < maximum_pitch_deg")
@@ -512,8 +508,8 @@ def _aero_torque(t: NREL5MW, wind_speed: float, rotor_speed: float, pitch_deg: f
     if wind_speed <= 0.0:
         return 0.0
     if rotor_speed <= 0.0:  # standstill: the limit of V^3 Cp / Omega (Cp -> c6 lambda)
-        return 0.5 * t.air_density * t.rotor_area * wind_speed**2 * t.rotor_radius * max(
-            t.power_coefficient_model.c6, 0.0
+        return (
+            0.5 * t.air_density * t.rotor_area * wind_speed**2 * t.rotor_radius * max(t.power_coefficient_model.c6, 0.0)
         )
     lam = rotor_speed * t.rotor_radius / wind_speed
     cp = _power_coefficient_scalar(lam, pitch_deg, t.power_coefficient_model)
@@ -638,11 +634,9 @@ class TorqueSeries:
         names = ("time", "wind_speed", "rotor_speed", "pitch", "aero_torque", "hss_torque")
         arrays = [_readonly(getattr(self, name)) for name in names]
         n = arrays[0].shape
-        for name, array in zip(names, arrays):
+        for name, array in zip(names, arrays, strict=True):
             if array.ndim != 1 or array.shape != n:
-                raise ValueError(
-                    f"TorqueSeries.{name} must be 1-D with shape {n}, got {array.shape}"
-                )
+                raise ValueError(f"TorqueSeries.{name} must be 1-D with shape {n}, got {array.shape}")
             object.__setattr__(self, name, array)
 
     @property
@@ -700,9 +694,7 @@ def rotor_torque(
     """
     wind = np.asarray(wind_speed, dtype=float)
     if wind.ndim != 1 or wind.size < 2:
-        raise ValueError(
-            f"wind_speed must be a 1-D array of at least 2 samples, got shape {wind.shape}"
-        )
+        raise ValueError(f"wind_speed must be a 1-D array of at least 2 samples, got shape {wind.shape}")
     if not np.all(np.isfinite(wind)) or np.any(wind <= 0.0):
         raise ValueError("wind_speed must contain only positive finite values")
     dt = _require_positive("time_step", time_step)
@@ -817,7 +809,5 @@ def turbulent_hss_torque(
             f"mean_speed must lie within the operating range [{turbine.cut_in_wind_speed}, "
             f"{turbine.cut_out_wind_speed}] m/s, got {mean_speed}"
         )
-    wind = kaimal_wind_speed(
-        mean_speed, turbulence_class, duration, time_step, seed, hub_height=turbine.hub_height
-    )
+    wind = kaimal_wind_speed(mean_speed, turbulence_class, duration, time_step, seed, hub_height=turbine.hub_height)
     return rotor_torque(wind, time_step, turbine)

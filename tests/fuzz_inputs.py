@@ -1,7 +1,7 @@
 """Bad inputs built for real, shared by test_bad_input.py, test_fuzz.py and bench/fuzz.py.
 
 Everything here writes real files: a tiny simulated dataset (through the simulate stage),
-recordings re-written with mcap_io with one thing wrong, MCAP files written with the plain
+recordings re-written with gearcm.pipelines.formats.mcap with one thing wrong, MCAP files written with the plain
 ``mcap`` writer, CSV files, TOML configs. Nothing is monkeypatched.
 """
 
@@ -114,7 +114,7 @@ def rewrite_recording(
     signals: Callable[[dict[str, Signal]], dict[str, Signal]] | None = None,
     metadata: Callable[[dict[str, dict[str, str]]], dict[str, dict[str, str]]] | None = None,
 ) -> None:
-    """Re-write a recording in place with mcap_io after changing its signals or metadata."""
+    """Re-write a recording in place with gearcm.pipelines.formats.mcap after changing its signals or metadata."""
     rec = read_recording(path)
     new_signals = signals(dict(rec.signals)) if signals else rec.signals
     new_metadata = metadata({k: dict(v) for k, v in rec.metadata.items()}) if metadata else rec.metadata
@@ -436,7 +436,7 @@ def check_config_text(text: str, workdir: Path) -> str:
 
 
 def small_recording_bytes(workdir: Path) -> bytes:
-    """A real recording written by mcap_io: three channels in several blocks, metadata, attachments."""
+    """A real recording written by gearcm.pipelines.formats.mcap: three channels in several blocks, metadata, attachments."""
     rng = np.random.default_rng(0)
     signals = {
         "acceleration": Signal("acceleration", rng.normal(size=300), 40000.0, "m/s^2"),
@@ -605,7 +605,7 @@ def check_torque_text(text: str, workdir: Path) -> str:
 
 
 def importer_readers():
-    """(name, call(path)) of the text readers of pipelines.importers, when that module exists."""
+    """(name, call(path)) of the text readers of gearcm.pipelines.formats.recordings, when that package exists."""
     try:
         from gearcm.pipelines.formats import recordings as importers
     except ImportError:
@@ -632,9 +632,9 @@ def check_importers_text(text: str, workdir: Path) -> str:
             outcome = "accepted"
         except GearcmError as error:
             if str(path) not in str(error):
-                raise _unexpected(f"pipelines.importers.{name}: error not naming the file: {error}") from None
+                raise _unexpected(f"gearcm.pipelines.formats.recordings.{name}: error not naming the file: {error}") from None
         except Exception as error:
-            raise _unexpected(f"pipelines.importers.{name}", error) from error
+            raise _unexpected(f"gearcm.pipelines.formats.recordings.{name}", error) from error
     return outcome
 
 

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from fuzz_inputs import (
     CRACKED,
     HEALTHY,
@@ -34,6 +33,7 @@ from fuzz_inputs import (
     write_foreign_mcap,
     write_signal_mcap,
 )
+
 from gearcm.pipelines.formats.mcap import Signal
 
 GEARCM = [str(Path(sys.executable).with_name("gearcm"))]  # the console script of this environment
@@ -512,6 +512,7 @@ def _gearcm(*args, cwd=None):
     return subprocess.run([*GEARCM, *map(str, args)], capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
 
 
+@pytest.mark.cli
 def test_subprocess_no_traceback_and_one_stderr_line(tiny, tmp_path):
     nan = bad_dataset(tiny["dataset"], tmp_path / "nan", signals=with_samples("acceleration", _nan_at(3)))
     runs = [
@@ -527,6 +528,7 @@ def test_subprocess_no_traceback_and_one_stderr_line(tiny, tmp_path):
         assert len(done.stderr.strip().splitlines()) == 1 and done.stderr.startswith("error: "), done.stderr
 
 
+@pytest.mark.cli
 def test_debug_shows_the_traceback(tiny, tmp_path):
     done = _gearcm("--debug", "inspect", tmp_path / "missing.mcap")
     assert done.returncode == 1

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fuzz_inputs import write_foreign_mcap
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -17,11 +18,20 @@ from mcap.records import Schema
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
-from fuzz_inputs import write_foreign_mcap
-from gearcm.pipelines.formats import mcap as mcap_io
-from gearcm.pipelines.formats.mcap import SCHEMA_NAME, SIGNAL_BLOCK_DEFINITION, Recording, Signal, decode_signal_block, describe_recording, encode_signal_block, read_recording, write_recording
-from gearcm.pipelines.errors import DatasetFileError
 from gearcm.pipelines.common import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256_file
+from gearcm.pipelines.errors import DataError, DatasetFileError
+from gearcm.pipelines.formats import mcap as mcap_io
+from gearcm.pipelines.formats.mcap import (
+    SCHEMA_NAME,
+    SIGNAL_BLOCK_DEFINITION,
+    Recording,
+    Signal,
+    decode_signal_block,
+    describe_recording,
+    encode_signal_block,
+    read_recording,
+    write_recording,
+)
 
 LIB = "gearcm-test/0"
 FS = 200e6 / 3000  # 66 666.67 Hz, not an integer: exercises repr round trip
@@ -180,7 +190,7 @@ def test_mcap_ros2_decoder_reads_every_block(written: Path, rec: Recording) -> N
         for schema in summary.schemas.values():
             assert schema.encoding == "ros2msg"
             assert schema.data.decode() == SIGNAL_BLOCK_DEFINITION
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             assert channel.message_encoding == "cdr"
             assert channel.topic.startswith("/gearcm/")
             sig = rec.signals[channel.topic[len("/gearcm/") :]]
@@ -316,7 +326,7 @@ def test_describe_does_not_decode_samples(written: Path, monkeypatch) -> None:
 def assert_file_error(excinfo, path: Path, *phrases: str) -> None:
     msg = str(excinfo.value)
     assert isinstance(excinfo.value, DatasetFileError)
-    assert isinstance(excinfo.value, ValueError)
+    assert isinstance(excinfo.value, DataError)  # one hierarchy: a DataError, exit code 1
     assert str(path) in msg, msg
     for phrase in phrases:
         assert phrase in msg, msg

@@ -113,7 +113,7 @@ def test_threshold_detector_false_alarm_rate_on_fresh_healthy_data(alpha, n_trai
     assert abs(np.mean(rates) - expected) < 4 * sd
 
 
-@pytest.mark.parametrize("name", NOVELTY)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "lof" else n for n in NOVELTY])
 def test_cross_fitted_novelty_thresholds_keep_the_false_alarm_rate(name):
     """Healthy training data like the paper's: 6 recordings x 4 windows, each in 3
     identical copies (the healthy twins). Fresh healthy windows must not raise alarms

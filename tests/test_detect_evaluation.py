@@ -79,7 +79,7 @@ def test_leave_one_setting_out_has_three_folds_each_testing_one_setting(paper):
     folds = protocol_folds(paper, "leave_one_setting_out")
     setting = paper["label.internal_setting"].to_numpy()
     assert [f.name for f in folds] == ["test_setting=first", "test_setting=second", "test_setting=third"]
-    for f, s in zip(folds, ("first", "second", "third")):
+    for f, s in zip(folds, ("first", "second", "third"), strict=True):
         assert set(setting[f.test]) == {s} and f.test.size == (setting == s).sum()
         assert set(setting[f.train]) == {"first", "second", "third"} - {s}
         assert f.train.size + f.test.size == len(paper)
@@ -159,6 +159,7 @@ def separable() -> pd.DataFrame:
     return synthetic_features(SyntheticParams(effect=10.0, informative=informative, noise_features=noise, recording_sd=0.3))
 
 
+@pytest.mark.slow
 def test_separable_data_gives_auc_one_for_every_detector_and_protocol(separable):
     detectors = [d for d in ALL if d != ALL[3]]  # the isolation forest: next test
     r = evaluate(separable, detectors, ["wavelet"], PROTOCOLS, n_boot=100, seed=1)
@@ -187,6 +188,7 @@ def test_isolation_forest_separates_a_shift_in_all_its_features():
     assert (auc["value"] >= 0.98).all(), auc
 
 
+@pytest.mark.slow
 def test_noise_features_give_auc_intervals_around_one_half():
     f = synthetic_features(SyntheticParams(effect=0.0, realisations=2, seed=3))
     r = evaluate(f, ALL, ["wavelet", "tsa"], ["grouped_cv", "leave_one_setting_out"], n_boot=200, seed=2)
@@ -217,7 +219,7 @@ def test_per_scenario_table_compares_each_crack_with_its_healthy_twin(separable)
     r = evaluate(separable, ["logistic", "threshold"], ["tsa"], ["grouped_cv", "train_one_severity"], n_boot=20)
     t = r.per_scenario
     assert len(t) == 2 * 2 * 18
-    assert set(zip(t.internal_setting, t.severity_percent, t.wind)) == {
+    assert set(zip(t.internal_setting, t.severity_percent, t.wind, strict=True)) == {
         (s, v, w) for s in ("first", "second", "third") for v in (10.0, 13.0, 16.0) for w in ("steady", "turbulent")
     }
     cv = t[t.protocol == "grouped_cv"]

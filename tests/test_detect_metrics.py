@@ -19,7 +19,14 @@ from sklearn.metrics import (
     roc_curve,
 )
 
-from gearcm.detect.metrics import BootstrapParams, cluster_bootstrap_counts, metric_names, metric_table, roc_auc, tpr_at_far
+from gearcm.detect.metrics import (
+    BootstrapParams,
+    cluster_bootstrap_counts,
+    metric_names,
+    metric_table,
+    roc_auc,
+    tpr_at_far,
+)
 
 
 @settings(max_examples=60, deadline=None)

@@ -5,47 +5,23 @@ from __future__ import annotations
 import json
 
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.stages.detect import DetectSection, apply_model, evaluate_features, load_detect_section, load_model, train_model
 from gearcm.pipelines.errors import ConfigError, DataError
-
-INFORMATIVE = ("wavelet.3.damage_index", "mrdmd.2.damage_index", "fourier.1.sideband_sum")
-
-
-def synthetic_frame(effect: float = 8.0, windows: int = 2, seed: int = 0, **kw) -> pd.DataFrame:
-    params = SyntheticParams(
-        windows=windows,
-        informative=INFORMATIVE,
-        noise_features=(("mrdmd", 4), ("wavelet", 4), ("fourier", 3)),
-        effect=effect,
-        seed=seed,
-        **kw,
-    )
-    return synthetic_features(params)
-
-
-def write_table(path, frame: pd.DataFrame, config_hash: str = "a" * 64, features_config: dict | None = None):
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    provenance = {
-        "gearcm.version": "test",
-        "gearcm.dataset_manifest_sha256": "0" * 64,
-        "gearcm.dataset_config_hash": "1" * 64,
-        "gearcm.features_config_hash": config_hash,
-        "gearcm.features_config": json.dumps(features_config or {}, sort_keys=True),
-    }
-    table = table.replace_schema_metadata({**(table.schema.metadata or {}), **provenance})
-    pq.write_table(table, path)
-    return path
+from gearcm.pipelines.stages.detect import (
+    DetectSection,
+    apply_model,
+    evaluate_features,
+    load_detect_section,
+    load_model,
+    train_model,
+)
 
 
 @pytest.fixture()
-def table(tmp_path):
+def table(tmp_path, synthetic_frame, write_table):
     return write_table(tmp_path / "features.parquet", synthetic_frame())
 
 
@@ -79,7 +55,7 @@ def test_section_defaults_and_errors_name_file_and_field(tmp_path):
 
 
 @pytest.mark.parametrize("detector", ["logistic", "threshold", "mahalanobis"])
-def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detector):
+def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detector, informative_columns):
     model = tmp_path / "models" / "m.joblib"
     summary = train_model(table, DetectSection(), model, detector=detector, feature_set="wavelet")
     assert model.is_file()
@@ -89,7 +65,7 @@ def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detect
     assert summary["columns"] == [c for c in pd.read_parquet(table).columns if c.startswith("wavelet.")]
     bundle = load_model(model)
     assert bundle["detector_name"] == detector and hasattr(bundle["detector"], "threshold_")
-    assert [name for name, _ in bundle["schema"]][:3] == list(INFORMATIVE)
+    assert [name for name, _ in bundle["schema"]][:3] == list(informative_columns)
     assert all(dtype == "float64" for _, dtype in bundle["schema"])
     out = apply_model(model, table)
     frame = pd.read_parquet(table)
@@ -110,7 +86,7 @@ def test_threshold_detector_uses_the_configured_feature(tmp_path, table):
     assert summary["detector_params"]["false_alarm_rate"] == 0.05
 
 
-def test_apply_refuses_a_changed_schema(tmp_path, table):
+def test_apply_refuses_a_changed_schema(tmp_path, table, synthetic_frame, write_table):
     model = tmp_path / "m.joblib"
     train_model(table, DetectSection(), model, detector="logistic", feature_set="wavelet")
     frame = synthetic_frame(seed=1)
@@ -127,7 +103,7 @@ def test_apply_refuses_a_changed_schema(tmp_path, table):
         apply_model(model, other)
 
 
-def test_apply_refuses_a_changed_features_config_hash(tmp_path, table):
+def test_apply_refuses_a_changed_features_config_hash(tmp_path, table, synthetic_frame, write_table):
     model = tmp_path / "m.joblib"
     train_model(table, DetectSection(), model, detector="logistic", feature_set="wavelet")
     other = write_table(tmp_path / "other.parquet", synthetic_frame(seed=2), config_hash="b" * 64)
@@ -138,7 +114,7 @@ def test_apply_refuses_a_changed_features_config_hash(tmp_path, table):
     assert len(apply_model(model, same)) == 36
 
 
-def test_supervised_training_without_cracked_rows_is_a_data_error(tmp_path):
+def test_supervised_training_without_cracked_rows_is_a_data_error(tmp_path, synthetic_frame, write_table):
     frame = synthetic_frame()
     healthy = write_table(tmp_path / "h.parquet", frame[frame["label.health"] == "healthy"])
     with pytest.raises(DataError, match="cannot fit logistic"):
@@ -146,7 +122,7 @@ def test_supervised_training_without_cracked_rows_is_a_data_error(tmp_path):
     assert not (tmp_path / "m.joblib").exists()
 
 
-def test_evaluate_features_lists_protocols_the_table_cannot_support(tmp_path):
+def test_evaluate_features_lists_protocols_the_table_cannot_support(tmp_path, synthetic_frame, write_table):
     frame = synthetic_frame(effect=4.0, winds=("steady",))
     path = write_table(tmp_path / "f.parquet", frame)
     section = DetectSection(detectors=["logistic", "threshold"], feature_sets=["wavelet", "fourier"], n_boot=20)
@@ -209,7 +185,7 @@ def test_cli_missing_model_and_bad_config(tmp_path, table):
     assert result.exit_code == 2 and "unknown detector 'bogus'" in out
 
 
-def test_cli_refusal_is_exit_1(tmp_path, table):
+def test_cli_refusal_is_exit_1(tmp_path, table, synthetic_frame, write_table):
     model = tmp_path / "m.joblib"
     train_model(table, DetectSection(), model, detector="logistic")
     other = write_table(tmp_path / "o.parquet", synthetic_frame(), config_hash="c" * 64)

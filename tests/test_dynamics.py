@@ -22,8 +22,8 @@ from gearcm.features.dynamics import (
     poincare_points,
     start_up_statistics,
 )
-from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.config import load_config, parse_config
+from gearcm.pipelines.errors import ConfigError
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
@@ -102,6 +102,7 @@ def test_config_errors_name_the_field():
         parse_config(data, "x.toml")
 
 
+@pytest.mark.slow
 def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
     from gearcm.pipelines.stages.dynamics import run_dynamics
 
@@ -124,6 +125,7 @@ def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
     assert len({row["phase_rad"] for row in study[0]["phases"]}) == phases
 
 
+@pytest.mark.slow
 def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_fluctuation():
     # Paper, Figs. 11-12 at 7,200 r/min: a larger constant drive torque F1 presses the teeth
     # deeper and brings stable meshing sooner; the drive fluctuation F3 barely changes the
@@ -160,7 +162,7 @@ def test_dynamics_command_refuses_a_gear_pair_config(tmp_path):
 
 
 def test_start_up_statistics_use_the_simulator_event_codes():
-    from gearcm.simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
     from gearcm.features.dynamics import IMPACT, MESH, SEPARATION
+    from gearcm.simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
 
     assert (IMPACT, MESH, SEPARATION) == (EV_IMPACT, EV_MESH, EV_SEPARATION)

@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from gearcm.pipelines.cli import app
-from gearcm.pipelines.config import load_config, parse_config
-from gearcm.pipelines.common import section_hash
-from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.stages.features import extract_features
 from gearcm.detect.features import feature_columns
+from gearcm.pipelines.cli import app
+from gearcm.pipelines.common import section_hash, sha256_file
+from gearcm.pipelines.config import load_config, parse_config
+from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.formats.tables import read_features
-from gearcm.pipelines.common import sha256_file
+from gearcm.pipelines.stages.features import extract_features
 from gearcm.pipelines.stages.simulate import simulate_dataset
 
 runner = CliRunner()

@@ -53,7 +53,7 @@ test_fuzz_mcap_channel_metadata = _property("mcap-channel-metadata")
 test_fuzz_torque_csv_text = _property("torque-csv-text")
 
 
-@pytest.mark.skipif(not importer_readers()[1], reason="pipelines.importers is not there (yet) or has no read_* function")
+@pytest.mark.skipif(not importer_readers()[1], reason="gearcm.pipelines.formats.recordings has no read_* function")
 def test_fuzz_importers_text(workdir):
     _property("importers-text")(workdir)
 

@@ -100,7 +100,7 @@ def test_linear_limit_matches_the_closed_form_steady_state():
     omega, zeta = groups.mesh_frequency_ratio, groups.damping_ratio
     x_ss = np.full_like(t, groups.half_backlash + groups.mean_load)
     v_ss = np.zeros_like(t)
-    for j, (e, psi) in enumerate(zip(groups.ste_harmonics, groups.ste_phases), 1):
+    for j, (e, psi) in enumerate(zip(groups.ste_harmonics, groups.ste_phases, strict=True), 1):
         w = j * omega
         interpolation = (math.sin(w * grid.step / 2) / (w * grid.step / 2)) ** 2
         amplitude = interpolation * e * w**2 / (1 - w**2 + 2j * zeta * w)
@@ -293,11 +293,11 @@ def test_fast_harmonic_sums_match_direct_cosines():
     omega = groups.mesh_frequency_ratio
     direct_k = 1 - sum(
         k * np.cos(j * omega * t + p)
-        for j, (k, p) in enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases), 1)
+        for j, (k, p) in enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases, strict=True), 1)
     )
     direct_f = sum(
         e * (j * omega) ** 2 * np.cos(j * omega * t + p)
-        for j, (e, p) in enumerate(zip(groups.ste_harmonics, groups.ste_phases), 1)
+        for j, (e, p) in enumerate(zip(groups.ste_harmonics, groups.ste_phases, strict=True), 1)
     )
     # At t ~ 3e4 the phase j*Omega*t itself carries ~1e-11 rad of round-off.
     assert np.max(np.abs(mesh_stiffness(groups, grid) - direct_k)) < 1e-10
@@ -307,6 +307,6 @@ def test_fast_harmonic_sums_match_direct_cosines():
     np.testing.assert_allclose(
         mesh_stiffness(groups, irregular),
         1 - sum(k * np.cos(j * omega * irregular + p) for j, (k, p) in
-                enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases), 1)),
+                enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases, strict=True), 1)),
         rtol=0, atol=1e-14,
     )

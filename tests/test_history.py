@@ -23,9 +23,10 @@ from typer.testing import CliRunner
 
 from gearcm.detect.evaluation import evaluate
 from gearcm.detect.synthetic import SyntheticParams, synthetic_features
-from gearcm.pipelines.cli import user_errors
+from gearcm.pipelines.cli.app import user_errors
+from gearcm.pipelines.cli.history import history_command
 from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.history import KEY, REGRESSION_EXIT_CODE, RegressionError, RunProvenance, append_evaluation, check_regressions, history_command, history_plot, open_history, previous_run, regressions, runs, trend, trend_table
+from gearcm.pipelines.history import KEY, REGRESSION_EXIT_CODE, RegressionError, RunProvenance, append_evaluation, check_regressions, history_plot, open_history, previous_run, regressions, runs, trend, trend_table
 
 DETECTORS = ["logistic", "threshold"]
 FEATURE_SETS = ["wavelet", "tsa"]

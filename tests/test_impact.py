@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from gearcm.features.dynamics import classify_regime
 from gearcm.pipelines.config import load_config
 from gearcm.simulate import ToothCrack
 from gearcm.simulate.impact import (
@@ -24,7 +25,6 @@ from gearcm.simulate.impact import (
 )
 from gearcm.simulate.impact_core import EV_IMPACT, EV_MESH, EV_SEPARATION
 from gearcm.simulate.params import TimeGrid
-from gearcm.features.dynamics import classify_regime
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
@@ -47,7 +47,9 @@ def test_impact_law_conserves_momentum_and_loses_one_minus_e_squared():
         w2 = v4 + after[2]
         assert math.isclose(m1 * w1 + m2 * w2, m1 * v1 + m2 * v2, rel_tol=1e-12, abs_tol=1e-12)
         assert math.isclose(w1 - w2, -e * (v1 - v2), rel_tol=1e-12, abs_tol=1e-12)
-        kinetic = lambda a, b: 0.5 * (m1 * a**2 + m2 * b**2 + m3 * v3**2 + m4 * v4**2)
+        def kinetic(a, b, v3=v3, v4=v4):
+            return 0.5 * (m1 * a**2 + m2 * b**2 + m3 * v3**2 + m4 * v4**2)
+
         lost = kinetic(v1, v2) - kinetic(w1, w2)
         mu = m1 * m2 / (m1 + m2)
         assert math.isclose(lost, 0.5 * mu * (1 - e**2) * (v1 - v2) ** 2, rel_tol=1e-9, abs_tol=1e-13 * kinetic(v1, v2))

@@ -29,7 +29,9 @@ from gearcm.pipelines.stages.detect import apply_model, evaluate_features, train
 from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.stages.features import extract_features
 from gearcm.pipelines.formats.tables import read_features
-from gearcm.pipelines.formats.recordings import ImportFailures, ImportOptions, import_command, import_dataset
+from gearcm.pipelines.cli.importing import import_command
+from gearcm.pipelines.formats.recordings import ImportOptions
+from gearcm.pipelines.stages.importing import ImportFailures, import_dataset
 from gearcm.pipelines.formats.mcap import read_recording
 from gearcm.pipelines.common import sha256_file
 
@@ -315,7 +317,7 @@ def test_evaluate_runs_on_imported_recordings(feature_tables):
 def test_cli_imports_and_reports_errors_with_exit_codes(sources, tmp_path):
     app = typer.Typer()
     app.callback()(lambda: None)
-    from gearcm.pipelines.cli import user_errors
+    from gearcm.pipelines.cli.app import user_errors
 
     app.command("import")(user_errors(import_command))
     runner = CliRunner()
@@ -603,7 +605,8 @@ def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
     """[recordings] puts an import stage first; a changed source file re-imports it."""
     import shutil
 
-    from gearcm.pipelines.run.pipeline import read_lock, run_pipeline
+    from gearcm.pipelines.run.lock import read_lock
+    from gearcm.pipelines.run.pipeline import run_pipeline
     from gearcm.pipelines.cli import app
 
     root = tmp_path / "rig"

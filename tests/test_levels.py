@@ -84,6 +84,7 @@ def test_dominant_frequency_between_bins():
         assert f["wavelet.1.dominant_frequency"] == pytest.approx(f0, abs=0.03 * FS / M)
 
 
+@pytest.mark.slow
 def test_hankel_singular_values_match_dense_svd():
     rng = np.random.default_rng(7)
     k = np.arange(900)

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -81,18 +82,18 @@ def test_params_validation():
     ]:
         with pytest.raises(ValueError):
             MrDMDParams(**bad)
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         MrDMDParams().levels = 3  # frozen
 
 
 def test_dyadic_ranges_form_a_nested_binary_partition():
     n, L = 15_001, 8
     ranges = dyadic_ranges(n, L)
-    assert [len(r) for r in ranges] == [2 ** (l - 1) for l in range(1, L + 1)]
+    assert [len(r) for r in ranges] == [2 ** (level - 1) for level in range(1, L + 1)]
     for lv in ranges:
         assert lv[0][0] == 0 and lv[-1][1] == n
         assert all(lv[i][1] == lv[i + 1][0] for i in range(len(lv) - 1))
-    for parent, children in zip(ranges[:-1], ranges[1:]):
+    for parent, children in zip(ranges[:-1], ranges[1:], strict=True):
         for i, (a, b) in enumerate(parent):
             assert children[2 * i] == (a, a + (b - a) // 2) and children[2 * i + 1] == (a + (b - a) // 2, b)
     # equals np.array_split (PyDMD's split) when 2**(L-1) divides n
@@ -267,13 +268,14 @@ CASES = {
     "svd-solver-subsampled": (1200, 60, MrDMDParams(levels=5, solver="svd")),
     "svd-solver-full-projected": (600, 40, MrDMDParams(levels=4, rank=8, nyquist_factor=None, exact=False, solver="svd")),
 }
+SLOW_CASES = ("full-snapshot-route", "full-svht-projected")  # several seconds each: make test, not test-fast
 
 
 def compare(a, b, scale):
     assert len(a.levels) == len(b.levels)
-    for la, lb in zip(a.levels, b.levels):
+    for la, lb in zip(a.levels, b.levels, strict=True):
         assert len(la.nodes) == len(lb.nodes) == 2 ** (la.level - 1)
-        for na, nb in zip(la.nodes, lb.nodes):
+        for na, nb in zip(la.nodes, lb.nodes, strict=True):
             assert (na.col_start, na.col_stop, na.step, na.n_snapshots) == (nb.col_start, nb.col_stop, nb.step, nb.n_snapshots)
             assert na.rank == nb.rank, (la.level, na.index)
             assert na.n_slow == nb.n_slow, (la.level, na.index)
@@ -285,7 +287,7 @@ def compare(a, b, scale):
     np.testing.assert_allclose(a.residual, b.residual, atol=1e-9 * scale)
 
 
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_CASES else n for n in CASES])
 def test_matrix_free_mrdmd_matches_dense_reference(name):
     m, d, params = CASES[name]
     dt = 1e-3
@@ -306,7 +308,7 @@ def test_matrix_free_mrdmd_matches_dense_reference(name):
     # and its components are the anti-diagonal means of its reconstructions
     H = hankel_matrix(s, d)
     np.testing.assert_allclose(recons.sum(axis=0) + final, H, atol=1e-12 * scale)
-    for lv, R in zip(ref.levels, recons):
+    for lv, R in zip(ref.levels, recons, strict=True):
         np.testing.assert_allclose(lv.component, antidiagonal_mean(R).real, atol=1e-12 * scale)
     np.testing.assert_allclose(ref.residual, antidiagonal_mean(final).real, atol=1e-12 * scale)
     # invariant: components + residual = signal (both implementations)
@@ -336,7 +338,7 @@ def test_result_structure_and_reporting():
         assert lv.growth_rate.shape == lv.amplitude.shape == lv.node_index.shape == (k,)
         assert np.all(lv.amplitude >= 0)
         # every reported mode is a slow mode of the node it names
-        for f, g, i in zip(lv.frequency, lv.growth_rate, lv.node_index):
+        for f, g, i in zip(lv.frequency, lv.growth_rate, lv.node_index, strict=True):
             node = lv.nodes[i]
             assert node.index == i
             assert np.any(np.isclose(node.frequencies[node.slow], f) & np.isclose(node.growth_rates[node.slow], g))
@@ -358,7 +360,7 @@ PYDMD_CASES = {
 }
 
 
-@pytest.mark.parametrize("name", list(PYDMD_CASES))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "long-delay" else n for n in PYDMD_CASES])
 def test_agrees_with_pydmd_mrdmd_without_subsampling(name):
     """PyDMD MrDMD(DMD(svd_rank=r, exact=True), max_level=L-1, max_cycles) on the explicit
     Hankel matrix = ours with nyquist_factor=None, rank=r, levels=L, dt = 1 sample.
@@ -401,6 +403,7 @@ def test_agrees_with_pydmd_mrdmd_without_subsampling(name):
     assert taken >= 2 * L - 2  # most levels take a conjugate pair or more: a real comparison
 
 
+@pytest.mark.slow
 def test_table5_size_runs_matrix_free():
     """Seed 000 Table 5 (30 Hz): m = 48,333, d = 33,333, 8 levels. The Hankel matrix alone would
     be 4 GB; the traced numpy allocations stay far below one d x n copy."""

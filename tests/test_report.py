@@ -13,23 +13,13 @@ import pytest
 from typer.testing import CliRunner
 
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.stages.detect import DetectSection, evaluate_features
-from gearcm.pipelines.formats.tables import read_features
 from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
+from gearcm.pipelines.formats.tables import read_features
 from gearcm.pipelines.report import METRIC_KEYS, REPORT_KEYS, SCHEMA, build_report, write_report
+from gearcm.pipelines.stages.detect import DetectSection, evaluate_features
 
-
-def _helpers():
-    """synthetic_frame and write_table of test_detect_stage.py, whatever pytest's import mode."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("_gearcm_detect_stage_tests", Path(__file__).with_name("test_detect_stage.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.synthetic_frame, module.write_table
-
-
-synthetic_frame, write_table = _helpers()
+# the tests share one evaluated table and its reports (seconds to draw): one xdist worker builds them
+pytestmark = pytest.mark.xdist_group("report")
 
 SMALL_FEATURES = {
     "methods": ["mrdmd", "wavelet"],
@@ -60,7 +50,7 @@ def _recording(cracked: bool, rate=20000.0, shaft=50.0, teeth=16, seconds=1.0) -
 
 
 @pytest.fixture(scope="module")
-def evaluated(tmp_path_factory):
+def evaluated(tmp_path_factory, synthetic_frame, write_table):
     root = tmp_path_factory.mktemp("report")
     table = write_table(root / "features.parquet", synthetic_frame(effect=3.0, windows=2), features_config=SMALL_FEATURES)
     frame, provenance = read_features(table)
@@ -191,6 +181,7 @@ def test_report_without_dataset_skips_signal_figures(evaluated, tmp_path):
     assert {f["name"] for f in doc["figures"]} == {"distributions", "roc", "severity"}
 
 
+@pytest.mark.slow
 def test_cli_evaluate_writes_the_reports(evaluated, tmp_path):
     config = tmp_path / "c.toml"
     config.write_text('[detect]\ndetectors = ["logistic", "threshold"]\nfeature_sets = ["wavelet"]\nn_boot = 20\n'
@@ -211,6 +202,7 @@ def test_cli_evaluate_writes_the_reports(evaluated, tmp_path):
 CHROMIUM = Path("/usr/bin/chromium")
 
 
+@pytest.mark.chromium
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium")
 def test_report_renders_headless_with_images(evaluated, tmp_path):
     page = evaluated["out"] / "report.html"
@@ -226,6 +218,7 @@ def test_report_renders_headless_with_images(evaluated, tmp_path):
     assert shot.is_file() and shot.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_saved_components_are_used_when_present(evaluated, tmp_path):
     frame = evaluated["frame"]
     base = frame["recording_id"].iloc[-1].removesuffix("-cracked").removesuffix("-healthy")
@@ -248,6 +241,7 @@ def test_saved_components_are_used_when_present(evaluated, tmp_path):
     assert "figure components not drawn" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_snr_figure_when_the_table_has_snr(evaluated, tmp_path):
     frame = evaluated["frame"].copy()
     frame["label.snr_db"] = np.where(frame["label.wind"] == "steady", "20", "40")

@@ -13,9 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gearcm.pipelines.run.pipeline import LOCK_FILE
-
-from test_build import TINY as CONFIG  # the same tiny run as the caching tests
+from gearcm.pipelines.run.lock import LOCK_FILE
 
 GEARCM = [sys.executable, "-m", "gearcm.pipelines.cli"]
 
@@ -41,15 +39,17 @@ def _files(run: Path) -> dict[str, bytes]:
     return out
 
 
-def _workdir(tmp_path: Path, name: str) -> Path:
+def _workdir(tmp_path: Path, name: str, config: str) -> Path:
     cwd = tmp_path / name
     cwd.mkdir()
-    (cwd / "config.toml").write_text(CONFIG)
+    (cwd / "config.toml").write_text(config)
     return cwd
 
 
-def _kill_and_resume(tmp_path: Path, points: int, seed: int):
-    reference = _workdir(tmp_path, "reference")
+def _kill_and_resume(tmp_path: Path, config: str, points: int, seed: int):
+    """Build ``config`` (TOML text; the tests use the caching tests' tiny run) once, then build it
+    ``points`` times killed at random moments and resumed; the number of resumes that match."""
+    reference = _workdir(tmp_path, "reference", config)
     started = time.perf_counter()
     done = _run(reference)
     assert done.wait(300) == 0, done.stdout.read().decode()
@@ -58,7 +58,7 @@ def _kill_and_resume(tmp_path: Path, points: int, seed: int):
     rng = random.Random(seed)
     survived = 0
     for i in range(points):
-        cwd = _workdir(tmp_path, f"killed{i}")
+        cwd = _workdir(tmp_path, f"killed{i}", config)
         # kill once or twice per build, anywhere from start-up to the end of the build
         for _ in range(rng.choice((1, 2))):
             proc = _run(cwd)
@@ -77,10 +77,13 @@ def _kill_and_resume(tmp_path: Path, points: int, seed: int):
     return survived
 
 
-def test_killed_builds_resume_to_the_uninterrupted_bytes(tmp_path):
-    assert _kill_and_resume(tmp_path, points=3, seed=20261213) == 3
+@pytest.mark.resume
+@pytest.mark.cli
+def test_killed_builds_resume_to_the_uninterrupted_bytes(tmp_path, tiny_run_toml):
+    assert _kill_and_resume(tmp_path, tiny_run_toml, points=3, seed=20261213) == 3
 
 
-@pytest.mark.slow
-def test_many_kill_points(tmp_path):
-    assert _kill_and_resume(tmp_path, points=12, seed=7) == 12
+@pytest.mark.resume
+@pytest.mark.cli
+def test_many_kill_points(tmp_path, tiny_run_toml):
+    assert _kill_and_resume(tmp_path, tiny_run_toml, points=12, seed=7) == 12

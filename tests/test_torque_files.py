@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gearcm.pipelines.errors import TorqueFileError
+from gearcm.pipelines.errors import DataError, TorqueFileError
 from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv, torque_unit_factor
 
 # Layout of an OpenFAST v3 text output: 6 free-text lines, names, units, tab-separated rows.
@@ -102,8 +102,9 @@ def test_openfast_missing_file(tmp_path):
         read_openfast_out(path, "RotTorq")
 
 
-def test_openfast_error_is_a_value_error(tmp_path):
-    with pytest.raises(ValueError):
+def test_openfast_error_is_a_data_error(tmp_path):
+    """One error hierarchy: a bad torque file is a DataError (exit code 1) naming the file."""
+    with pytest.raises(DataError, match="absent.out"):
         read_openfast_out(tmp_path / "absent.out", "RotTorq")
 
 
@@ -210,8 +211,8 @@ def test_csv_tab_delimited_and_whitespace_in_names(tmp_path):
     np.testing.assert_allclose(q, [1500.0, 2500.0])
 
 
-def test_csv_unknown_unit_is_an_argument_error(csv_file):
-    with pytest.raises(ValueError, match="unit"):
+def test_csv_unknown_unit_is_refused_naming_it(csv_file):
+    with pytest.raises(TorqueFileError, match="torque_unit: unsupported torque unit 'lbf ft'"):
         read_torque_csv(csv_file, "torque", torque_unit="lbf ft")
 
 

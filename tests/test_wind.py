@@ -133,7 +133,7 @@ def test_welch_psd_follows_kaimal_shape():
     f, psd = welch(u, fs=1 / dt, nperseg=4096)
     reference = kaimal_reference(f, v, sigma)
     edges = np.geomspace(0.01, 2.0, 9)
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         band = (f >= lo) & (f < hi)
         ratio = psd[band].mean() / reference[band].mean()
         assert 0.8 < ratio < 1.25, f"band {lo:.3f}-{hi:.3f} Hz: PSD / Kaimal = {ratio:.3f}"

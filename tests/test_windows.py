@@ -61,7 +61,7 @@ def test_nominal_speeds_do_not_reproduce_table5():
     spec = WindowSpec()
     delays = [window_size(spec, FS, row[0])[0] for row in TABLE5]
     assert delays == [33_333, 28_571, 25_000, 22_222, 20_000]
-    assert sum(d == row[1] for d, row in zip(delays, TABLE5)) == 1
+    assert sum(d == row[1] for d, row in zip(delays, TABLE5, strict=True)) == 1
 
 
 def test_extra_seconds_and_rounding():

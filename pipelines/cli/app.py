@@ -16,7 +16,7 @@ from gearcm.pipelines.errors import DataError, GearcmError
 app = typer.Typer(
     name="gearcm",
     no_args_is_help=True,
-    rich_markup_mode="rich",
+    rich_markup_mode=None,  # help texts are plain: "[detect]" names a config table, not markup
     help="Gearbox condition monitoring: simulate gear vibration, extract features, detect damage.",
     pretty_exceptions_enable=False,
 )

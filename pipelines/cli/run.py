@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -24,9 +23,9 @@ RunJobsOption = Annotated[
 ]
 
 
-def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, wait):
-    from gearcm.pipelines.run.pipeline import run_pipeline
+def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, wait, db, record):
     from gearcm.pipelines.executors import ExecutorSpec
+    from gearcm.pipelines.run.pipeline import run_pipeline
 
     console = stderr_console()
 
@@ -38,30 +37,7 @@ def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, 
     spec = ExecutorSpec(kind=executor, workers=jobs, address=address)  # type: ignore[arg-type]
     return run_pipeline(config, out, overrides=overrides or (), force=force or (), executor=spec, wait=wait,
                         log=lambda line: console.print(line, markup=False, highlight=False, soft_wrap=True),
-                        progress=progress)
-
-
-def _record_history(history, config: Path, overrides, outcome, report: dict) -> int:
-    """Append the run's pooled metrics (its report.json document) to the history; the run id."""
-    import pandas as pd
-
-    from gearcm.pipelines.config import resolved
-    from gearcm.pipelines.common import section_hash
-    from gearcm.pipelines.history import RunProvenance, append_evaluation
-
-    cfg = outcome.config
-    metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
-    provenance = report["provenance"]
-    run_id = append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
-        config_name=cfg.run.name,
-        config_hash=section_hash(resolved(cfg)),
-        dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
-        features_hash=provenance.get("gearcm.features_config_hash", ""),
-        details={"config_path": str(config), "overrides": list(overrides or ()), "run_dir": str(outcome.out),
-                 "stages_run": [s.name for s in outcome.stages if s.ran]},
-    ))
-    stderr_console().print(f"history: run {run_id} appended to {history.display}", markup=False, highlight=False, soft_wrap=True)
-    return run_id
+                        progress=progress, db=db, record=record)
 
 
 @app.command()
@@ -86,19 +62,11 @@ def run(
 
     A stage reruns only when what it depends on changed (its config sections, its upstream
     artifacts, the gearcm version); OUT/gearcm.lock records every artifact's hash."""
-    from gearcm.pipelines.history import open_history
-
     started = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        history = stack.enter_context(open_history(db)) if db else None  # a bad --db fails first
-        outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait)
-        report = json.loads((outcome.out / "report" / "report.json").read_text())
-        ran = [s.name for s in outcome.stages if s.ran]
-        if "evaluate" in ran:  # a new evaluation joins the history (embedded default: SQLite)
-            history = history or stack.enter_context(open_history(outcome.out / "history.sqlite"))
-            _record_history(history, config, overrides, outcome, report)
+    outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait, db, "new")
+    report = outcome.report_document
     print_verdict_table(report["summary"], f"{time.perf_counter() - started:.1f} s; "
-                         + (f"ran {', '.join(ran)}" if ran else "nothing to rerun"))
+                        + (f"ran {', '.join(outcome.ran)}" if outcome.ran else "nothing to rerun"))
     typer.echo(report["verdict"])
     typer.echo(f"report: {outcome.report}")
 
@@ -126,12 +94,10 @@ def evaluate(
     version and a timestamp. Headless: no TTY needed, progress bars off, logs to stderr."""
     from gearcm.pipelines.history import check_regressions, open_history
 
-    with open_history(db) as history:  # a bad --db fails before the run, not after it
-        outcome = _run_with_log(config, out, overrides, None, executor, address, jobs, wait)
-        report = json.loads((outcome.out / "report" / "report.json").read_text())
-        run_id = _record_history(history, config, overrides, outcome, report)
-        print_verdict_table(report["summary"], f"history run {run_id}")
-        if fail_on_regression is not None:
-            check_regressions(history, run_id, fail_on_regression)
-            stderr_console().print(f"no metric fell by more than {fail_on_regression:g} against the previous run",
-                                    markup=False, highlight=False, soft_wrap=True)
+    outcome = _run_with_log(config, out, overrides, None, executor, address, jobs, wait, db, "always")
+    print_verdict_table(outcome.report_document["summary"], f"history run {outcome.history_run}")
+    if fail_on_regression is not None:
+        with open_history(db) as history:
+            check_regressions(history, outcome.history_run, fail_on_regression)
+        stderr_console().print(f"no metric fell by more than {fail_on_regression:g} against the previous run",
+                               markup=False, highlight=False, soft_wrap=True)

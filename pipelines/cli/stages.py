@@ -57,6 +57,7 @@ def features(
     """
     from gearcm.pipelines.config import Config, load_config
     from gearcm.pipelines.stages.features import extract_features
+    from gearcm.detect.features import feature_columns
     from gearcm.pipelines.formats.tables import read_features
 
     console = stderr_console()
@@ -72,8 +73,7 @@ def features(
         target = extract_features(dataset, cfg.features, out, jobs=jobs, progress=progress, keep_going=keep_going)
     frame, _ = read_features(target)
     elapsed = time.perf_counter() - started
-    n_features = sum(1 for c in frame.columns if "." in c and c.split(".")[0] not in ("label", "param"))
-    typer.echo(f"wrote {target}: {len(frame)} windows x {n_features} features ({elapsed:.1f} s)")
+    typer.echo(f"wrote {target}: {len(frame)} windows x {len(feature_columns(frame))} features ({elapsed:.1f} s)")
 
 
 def _print_dataset_summary(manifest: dict, out: Path, elapsed: float) -> None:

@@ -41,11 +41,12 @@ def parse_config(data: dict, source: str = "config") -> Config:
         if config.simulate.crack.tooth is not None:
             config.simulate.tooth_crack(10.0).start_angle_deg(teeth)
     except ValidationError as error:
-        raise ConfigError(_format_validation_error(source, error)) from None
+        fields = [".".join(str(p) for p in item["loc"]) for item in error.errors()]
+        raise ConfigError(_format_validation_error(source, error), field=fields[0] if fields else None) from None
     except ValueError as error:
         simulate = data.get("simulate") if isinstance(data, dict) else None
         where = "simulate.impact" if isinstance(simulate, dict) and simulate.get("model") == "impact" else "simulate"
-        raise ConfigError(f"{source}: {where}: {error}") from None
+        raise ConfigError(f"{source}: {where}: {error}", field=where) from None
     return config
 
 
@@ -53,15 +54,15 @@ def _read_toml(path: Path) -> tuple[dict, bytes]:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(f"{path}: config file not found") from None
+        raise ConfigError(f"{path}: config file not found", path=path) from None
     except OSError as error:
-        raise ConfigError(f"{path}: cannot read the config file ({error.strerror})") from None
+        raise ConfigError(f"{path}: cannot read the config file ({error.strerror})", path=path) from None
     try:
         return tomllib.loads(raw.decode("utf-8")), raw
     except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file; expected a TOML config") from None
+        raise ConfigError(f"{path}: not a UTF-8 text file; expected a TOML config", path=path) from None
     except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path}: not valid TOML: {error}") from None
+        raise ConfigError(f"{path}: not valid TOML: {error}", path=path) from None
 
 
 def merge_tables(base: dict, update: dict) -> dict:

@@ -11,10 +11,13 @@ import math
 from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from gearcm.simulate import GearPairGroups, GearPairPhysical, ToothCrack
 
 from gearcm.pipelines.errors import ConfigError
+from gearcm.pipelines.formats.recordings import OPTION_FLAGS, import_option_problems
+from gearcm.pipelines.formats.torque import torque_unit_factor
 
 if TYPE_CHECKING:  # simulate.impact loads numba kernels; configs only need it to build a train
     from gearcm.simulate.impact import ImpactTrain
@@ -105,8 +108,6 @@ class WindSection(_Section):
     @field_validator("torque_unit")
     @classmethod
     def _known_torque_unit(cls, value: str) -> str:
-        from gearcm.pipelines.formats.torque import torque_unit_factor
-
         torque_unit_factor(value)  # ValueError: names the unit and the accepted spellings
         return value
 
@@ -493,13 +494,6 @@ class DetectSection(_Section):
         return value
 
 
-# importers.ImportOptions' messages start with a gearcm import flag: the RecordingsSection field it sets
-_IMPORT_FLAG_FIELDS = {
-    "--format": "file_format", "--sample-rate": "sample_rate", "--scale": "scale", "--units": "units",
-    "--axis": "axis", "--channel": "channel", "--index": "element",
-}
-
-
 class RecordingsSection(_Section):
     """``[recordings]``: real recordings instead of a simulation (docs/import.md). With it,
     ``gearcm run`` and ``gearcm evaluate`` start with an import stage (``gearcm import``)
@@ -521,23 +515,18 @@ class RecordingsSection(_Section):
 
     @model_validator(mode="after")
     def _import_options_valid(self):
-        """The checks of ``gearcm import`` (importers.ImportOptions), as errors naming recordings.<field>."""
-        from pydantic_core import InitErrorDetails, PydanticCustomError
-
-        from gearcm.pipelines.formats.recordings import ImportOptions  # lazily: importers imports this module
-
-        try:
-            ImportOptions(**self.model_dump(exclude={"index"}))
-        except (ConfigError, ValueError) as error:
-            flag, _, message = str(error).partition(": ")
-            name = _IMPORT_FLAG_FIELDS.get(flag)
-            if name is None:
-                raise ValueError(str(error)) from None
-            detail = InitErrorDetails(
-                type=PydanticCustomError("value_error", "{message}", {"message": message}),
-                loc=(name,), input=getattr(self, name),
-            )
-            raise ValidationError.from_exception_data(type(self).__name__, [detail]) from None
+        """The checks of ``gearcm import`` (formats.recordings.import_option_problems), each
+        as an error naming its recordings.<field>."""
+        problems = import_option_problems(**self.model_dump(include=set(OPTION_FLAGS)))
+        if problems:
+            details = [
+                InitErrorDetails(
+                    type=PydanticCustomError("value_error", "{message}", {"message": message}),
+                    loc=(name,), input=getattr(self, name),
+                )
+                for name, message in problems
+            ]
+            raise ValidationError.from_exception_data(type(self).__name__, details)
         return self
 
 

@@ -25,32 +25,41 @@ with a message naming the directory and the holder.
 from __future__ import annotations
 
 import contextlib
-import fcntl
-import hashlib
 import json
+import hashlib
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from gearcm import __version__
 from gearcm.pipelines.config import Config, load_config, resolved
-from gearcm.pipelines.common import section_hash
-from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.executors import ExecutorSpec, TaskPool, open_pool
+from gearcm.pipelines.history import History, RunProvenance, append_evaluation, open_history
+from gearcm.pipelines.run.lock import (
+    LOCK_FILE,
+    LOCK_FORMAT,
+    changed_fields,
+    check_run_directory,
+    outputs_problem,
+    read_lock,
+    remove_interrupted_writes,
+    remove_stale,
+    run_directory_lock,
+    stage_key,
+)
 from gearcm.pipelines.formats.manifest import read_manifest
-from gearcm.pipelines.common import utc_now
+from gearcm.pipelines.common import section_hash, utc_now
 from gearcm.pipelines.common import atomic_write_json, sha256_file
 
 __all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
 
 STAGES = ("simulate", "features", "evaluate")  # with [recordings]: "import" in place of "simulate"
-LOCK_FILE = "gearcm.lock"
-RUN_LOCK = ".gearcm.run.lock"
-LOCK_FORMAT = "gearcm-lock/1"
 DATASET_DIR, FEATURES_DIR, REPORT_DIR = "dataset", "features", "report"
+HISTORY_FILE = "history.sqlite"  # the embedded default history database of a run directory
 
 # The config sections each stage is built from.
 _SECTIONS = {"simulate": ("run", "simulate"), "import": ("run", "recordings"), "features": ("features",),
@@ -80,13 +89,46 @@ class StageOutcome:
 
 @dataclass
 class RunOutcome:
+    """What a run did: its directory and config, each stage's outcome, and the history run
+    its evaluation was recorded as (None when nothing new was evaluated)."""
+
     out: Path
     config: Config
     stages: list[StageOutcome] = field(default_factory=list)
+    history_run: int | None = None
+    history_db: str | None = None
 
     @property
     def report(self) -> Path:
+        """The run's report.html."""
         return self.out / REPORT_DIR / "report.html"
+
+    @property
+    def report_document(self) -> dict[str, Any]:
+        """The run's report.json: verdict, summary, metrics and provenance."""
+        return json.loads((self.out / REPORT_DIR / "report.json").read_text())
+
+    @property
+    def ran(self) -> list[str]:
+        """The stages that ran (the others were up to date)."""
+        return [s.name for s in self.stages if s.ran]
+
+
+def record_evaluation(history: History, outcome: RunOutcome, config_path: Path, overrides: Sequence[str]) -> int:
+    """Append the run's pooled metrics (its report.json) to ``history``; returns the run id."""
+    import pandas as pd
+
+    report = outcome.report_document
+    metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
+    provenance = report["provenance"]
+    return append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
+        config_name=outcome.config.run.name,
+        config_hash=section_hash(resolved(outcome.config)),
+        dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
+        features_hash=provenance.get("gearcm.features_config_hash", ""),
+        details={"config_path": str(config_path), "overrides": list(overrides), "run_dir": str(outcome.out),
+                 "stages_run": outcome.ran},
+    ))
 
 
 def stage_sections(config: Config, stage: str) -> dict[str, Any]:
@@ -122,42 +164,6 @@ def _external_inputs(config: Config, config_path: Path) -> dict[str, str]:
     return {}
 
 
-def stage_key(stage: str, sections: dict, inputs: dict[str, str]) -> str:
-    """The cache key of a stage: its sections, its upstream artifacts, the package version."""
-    return section_hash({"stage": stage, "sections": sections, "inputs": inputs, "version": __version__})
-
-
-def _flatten(values: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(values, dict):
-        out: dict[str, Any] = {}
-        for key, value in values.items():
-            out.update(_flatten(value, f"{prefix}.{key}" if prefix else str(key)))
-        return out
-    return {prefix: values}
-
-
-def _short(value: Any) -> str:
-    text = json.dumps(value, sort_keys=True)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def changed_fields(before: dict, after: dict) -> list[str]:
-    """``a.b: old -> new`` for every leaf that differs between two section mappings; for
-    lists of names, the items added (+) and removed (-)."""
-    old, new = _flatten(before), _flatten(after)
-    lines = []
-    for key in sorted(set(old) | set(new)):
-        a, b = old.get(key, "<unset>"), new.get(key, "<unset>")
-        if a == b:
-            continue
-        if isinstance(a, list) and isinstance(b, list) and all(isinstance(x, str) for x in a + b) and set(a) != set(b):
-            delta = [f"+{x}" for x in b if x not in a] + [f"-{x}" for x in a if x not in b]
-            lines.append(f"{key}: {' '.join(delta)}")
-        else:
-            lines.append(f"{key}: {_short(a)} -> {_short(b)}")
-    return lines
-
-
 def _output_hashes(out: Path, stage: str) -> dict[str, str]:
     """The files a completed stage produced, relative to ``out``, by SHA-256."""
     if stage in ("simulate", "import"):
@@ -182,83 +188,6 @@ def _main_output(stage: str) -> str:
     }[stage]
 
 
-def _outputs_problem(out: Path, recorded: dict[str, str]) -> str | None:
-    """Why the recorded outputs cannot be trusted any more, or None."""
-    for rel, sha in recorded.items():
-        path = out / rel
-        if not path.is_file():
-            return f"output missing: {rel}"
-        if sha256_file(path) != sha:
-            return f"output modified since it was built: {rel}"
-    return None
-
-
-def read_lock(out: Path) -> dict:
-    """The run directory's lock document ({} when there is none yet)."""
-    path = Path(out) / LOCK_FILE
-    if not path.exists():
-        return {}
-    try:
-        lock = json.loads(path.read_text())
-    except (OSError, ValueError) as error:
-        raise DataError(f"{path}: not a readable gearcm lock file ({error}); remove it to rebuild") from None
-    if not isinstance(lock, dict) or lock.get("format") != LOCK_FORMAT:
-        raise DataError(f"{path}: not a gearcm lock file (format {LOCK_FORMAT} expected); remove it to rebuild")
-    return lock
-
-
-@contextlib.contextmanager
-def run_directory_lock(out: Path, *, wait: bool = False) -> Iterator[None]:
-    """Hold ``OUT/.gearcm.run.lock`` (flock) for the run; the second run waits or stops."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / RUN_LOCK
-    fh = open(path, "a+")
-    try:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
-            raise DataError(
-                f"{out}: another gearcm run is using this directory ({holder}); wait for it to finish, "
-                "pass --wait, or choose another --out"
-            ) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()} since {utc_now()}\n")
-        fh.flush()
-        yield
-    finally:
-        fh.close()  # closing releases the lock
-
-
-def _check_run_directory(out: Path, lock: dict) -> None:
-    if lock or not out.exists():
-        return
-    other = [p.name for p in out.iterdir() if p.name != RUN_LOCK]
-    if other:
-        raise DataError(
-            f"{out}: exists and is not a gearcm run directory (no {LOCK_FILE}; holds {', '.join(sorted(other)[:3])}"
-            f"{', ...' if len(other) > 3 else ''}); choose another --out"
-        )
-
-
-def _remove_stale(out: Path, before: dict[str, str], after: dict[str, str]) -> None:
-    """Delete files an earlier build of the stage made that the new build did not."""
-    for rel in set(before) - set(after):
-        with contextlib.suppress(FileNotFoundError):
-            (out / rel).unlink()
-
-
-def _remove_interrupted_writes(directory: Path) -> None:
-    """Temp files of atomic writes that a killed run left behind (``.name.<hex>.tmp``);
-    never trusted, never listed, safe to delete while the run lock is held."""
-    if directory.is_dir():
-        for path in directory.rglob(".*.tmp"):
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-
-
 def run_pipeline(
     config_path: str | Path,
     out: str | Path | None = None,
@@ -269,12 +198,20 @@ def run_pipeline(
     wait: bool = False,
     log: Callable[[str], None] = lambda message: None,
     progress: Callable[[str], Any] | None = None,
+    db: str | os.PathLike | None = None,
+    record: Literal["new", "always", "never"] = "new",
 ) -> RunOutcome:
-    """Bring the run directory up to date with the config (module docstring).
+    """Bring the run directory up to date with the config (module docstring), and record
+    its evaluation in the history database.
 
     force: stage names to rerun regardless ("all" for every stage); log: receives one line
     per decision; progress: ``progress(stage)`` returns a context manager yielding a
-    ``(done, total, name)`` callback, or None for no progress display."""
+    ``(done, total, name)`` callback, or None for no progress display.
+
+    db: the history database (a path or SQLAlchemy URL; default ``OUT/history.sqlite``),
+    opened before the run so that a bad one fails first. record: "new" (``gearcm run``)
+    appends the metrics when the evaluate stage ran, "always" (``gearcm evaluate``) on every
+    run, "never" leaves the history alone."""
     unknown = [s for s in force if s not in (*STAGES, "import", "all")]
     if unknown:
         raise ConfigError(f"--force: unknown stage {unknown[0]!r}; expected one of {', '.join(STAGES)}, import or all")
@@ -284,10 +221,24 @@ def run_pipeline(
     # "simulate" and "import" both name the dataset stage
     forced = set(stages) if "all" in force else {stages[0] if s in ("simulate", "import") else s for s in force}
     out = Path(out) if out is not None else Path("runs") / config.run.name
+    with contextlib.ExitStack() as stack:
+        history = stack.enter_context(open_history(db)) if db is not None and record != "never" else None
+        outcome = _build(config_path, config, raw, out, overrides, forced, executor, wait, log, progress)
+        if record == "always" or (record == "new" and "evaluate" in outcome.ran):
+            history = history or stack.enter_context(open_history(out / HISTORY_FILE))
+            outcome.history_run = record_evaluation(history, outcome, config_path, overrides)
+            outcome.history_db = history.display
+            log(f"history: run {outcome.history_run} appended to {history.display}")
+    return outcome
+
+
+def _build(config_path: Path, config: Config, raw: bytes, out: Path, overrides: Sequence[str], forced: set[str],
+           executor: ExecutorSpec, wait: bool, log: Callable[[str], None], progress) -> RunOutcome:
+    stages = run_stages(config)
     outcome = RunOutcome(out, config)
     with run_directory_lock(out, wait=wait):
         lock = read_lock(out)
-        _check_run_directory(out, lock)
+        check_run_directory(out, lock)
         lock = {
             "format": LOCK_FORMAT,
             "package_version": __version__,
@@ -311,12 +262,12 @@ def run_pipeline(
                     outcome.stages.append(StageOutcome(stage, False, [], previous["artifact"]))
                     continue
                 log(f"{stage}: running ({'; '.join(reasons)})")
-                _remove_interrupted_writes(out / _main_output(stage).split("/")[0])
+                remove_interrupted_writes(out / _main_output(stage).split("/")[0])
                 started = time.perf_counter()
                 _build_stage(stage, config, raw, out, pool, progress, executor, config_path)
                 seconds = time.perf_counter() - started
                 outputs = _output_hashes(out, stage)
-                _remove_stale(out, (previous or {}).get("outputs", {}), outputs)
+                remove_stale(out, (previous or {}).get("outputs", {}), outputs)
                 artifacts[stage] = outputs[_main_output(stage)]
                 lock["stages"][stage] = {
                     "key": key,
@@ -348,7 +299,7 @@ def _reasons(out, stage, previous, key, sections, inputs, forced) -> list[str]:
                 reasons.append(f"{name} changed ({(before or 'none')[:12]} -> {(after or 'none')[:12]})")
         if not reasons:
             reasons.append(f"gearcm version changed (built with another version than {__version__})")
-    problem = _outputs_problem(out, previous.get("outputs", {}))
+    problem = outputs_problem(out, previous.get("outputs", {}))
     if problem:
         reasons.append(problem)
     return reasons
@@ -361,7 +312,8 @@ def _stage_progress(progress, stage):
 def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor,
                  config_path: Path) -> None:
     if stage == "import":
-        from gearcm.pipelines.formats.recordings import ImportOptions, import_dataset
+        from gearcm.pipelines.formats.recordings import ImportOptions
+        from gearcm.pipelines.stages.importing import import_dataset
 
         options = ImportOptions(**config.recordings.model_dump(exclude={"index"}))
         with _stage_progress(progress, stage) as callback:

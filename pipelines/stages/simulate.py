@@ -19,6 +19,7 @@ import numpy as np
 
 from gearcm.simulate import (
     GearPairPhysical,
+    SensorRecord,
     SimulationDiverged,
     ToothCrack,
     run_gear_pair,
@@ -217,6 +218,37 @@ def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarr
         "timing": sim.wind.timing if job.wind == "turbulent" else "steady",
     }
     return record, facts
+
+
+def simulate_recording(config: Config, recording_id: str | None = None) -> tuple[RecordingJob, SensorRecord]:
+    """One recording of ``config``'s plan, simulated to arrays (nothing is written).
+
+    Parameters
+    ----------
+    config : Config
+        A run config (:func:`gearcm.pipelines.config.load_config`).
+    recording_id : str, optional
+        A recording of :func:`plan_recordings` (default: the first).
+
+    Returns
+    -------
+    job : RecordingJob
+        The recording's scenario, labels and physical parameters.
+    record : gearcm.simulate.SensorRecord
+        Its sensor channels (SI units) at the sensor rate, exactly as ``gearcm simulate``
+        stores them.
+    """
+    planned = plan_recordings(config)
+    ids = [job.recording_id for job in planned]
+    if recording_id is None:
+        job = planned[0]
+    elif recording_id in ids:
+        job = planned[ids.index(recording_id)]
+    else:
+        raise ConfigError(f"recording_id: {recording_id!r} is not in the plan; expected one of {ids[:4]}, ...",
+                          field="recording_id")
+    torque = torque_series(config.simulate, job.wind_seed) if job.wind == "turbulent" else None
+    return job, simulate_job(job, config.simulate, torque)[0]
 
 
 def _simulate_impact_job(job: RecordingJob, sim: SimulateSection, torque):
