@@ -15,7 +15,7 @@ import os
 import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
@@ -151,4 +151,4 @@ def json_safe(value):
 
 def utc_now() -> str:
     """The current UTC time, ISO 8601 to the second: "2026-05-09T07:35:25+00:00"."""
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")

@@ -70,7 +70,7 @@ class TaskPool:
         workers = max(1, min(self.spec.workers or os.cpu_count() or 1, len(tasks)))
         if workers == 1:
             results = []
-            for i, (task, name) in enumerate(zip(tasks, names), 1):
+            for i, (task, name) in enumerate(zip(tasks, names, strict=True), 1):
                 results.append(function(*task))
                 if progress:
                     progress(i, len(tasks), name)
@@ -80,7 +80,7 @@ class TaskPool:
 
     @staticmethod
     def _gather(executor, function, tasks, names, progress) -> list[Any]:
-        futures = {executor.submit(function, *task): name for task, name in zip(tasks, names)}
+        futures = {executor.submit(function, *task): name for task, name in zip(tasks, names, strict=True)}
         results = []
         try:
             for i, future in enumerate(as_completed(futures), 1):

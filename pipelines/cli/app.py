@@ -6,7 +6,7 @@ import contextlib
 import functools
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -79,8 +79,10 @@ def _main(
 
 ConfigArg = Annotated[Path, typer.Argument(help="A run config (TOML), e.g. configs/paper.toml.")]
 SetOption = Annotated[
-    Optional[list[str]],
-    typer.Option("--set", help="Override a config value: section.key=value (repeatable), e.g. simulate.revolutions=20."),
+    list[str] | None,
+    typer.Option(
+        "--set", help="Override a config value: section.key=value (repeatable), e.g. simulate.revolutions=20."
+    ),
 ]
 
 

@@ -21,8 +21,9 @@ def config_validate(config: ConfigArg, overrides: SetOption = None) -> None:
 
     cfg, _ = load_config(config, overrides or ())
     if cfg.recordings is not None:
-        typer.echo(f"{config}: valid (imports the recordings of {cfg.recordings.index}, config hash "
-                   f"{config_hash(cfg)[:12]})")
+        typer.echo(
+            f"{config}: valid (imports the recordings of {cfg.recordings.index}, config hash {config_hash(cfg)[:12]})"
+        )
         return
     n = len(plan_recordings(cfg))
     typer.echo(f"{config}: valid ({n} recordings, config hash {config_hash(cfg)[:12]})")

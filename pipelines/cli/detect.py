@@ -5,14 +5,12 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from gearcm.pipelines.errors import DataError
-
 from gearcm.pipelines.cli.app import app, print_verdict_table, user_errors
-
+from gearcm.pipelines.errors import DataError
 
 detect_app = typer.Typer(no_args_is_help=True, help="Train, apply and evaluate damage detectors on a features table.")
 app.add_typer(detect_app, name="detect")
@@ -27,7 +25,9 @@ def detect_train(
     config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (joblib).")],
     detector: Annotated[str, typer.Option("--detector", help="Detector name, e.g. logistic, threshold.")] = "logistic",
-    feature_set: Annotated[str, typer.Option("--feature-set", help="Feature set: mrdmd, wavelet, fourier, tsa, emd, all, a+b.")] = "wavelet",
+    feature_set: Annotated[
+        str, typer.Option("--feature-set", help="Feature set: mrdmd, wavelet, fourier, tsa, emd, all, a+b.")
+    ] = "wavelet",
 ) -> None:
     """Fit one detector on every window of FEATURES and save it as a model file."""
     from gearcm.pipelines.stages.detect import load_detect_section, train_model
@@ -53,8 +53,8 @@ def detect_apply(
     from rich.console import Console
     from rich.table import Table
 
-    from gearcm.pipelines.stages.detect import apply_model
     from gearcm.pipelines.common import json_safe
+    from gearcm.pipelines.stages.detect import apply_model
 
     verdicts = apply_model(model, features_table)
     if as_json:
@@ -69,8 +69,13 @@ def detect_apply(
         table.add_column(column, overflow="fold", no_wrap=column in ("verdict", "flagged"))
     for r in verdicts.to_dict("records"):
         color = "red" if r["verdict"] == "cracked" else "green"
-        cells = [r["recording_id"], f"[{color}]{r['verdict']}[/]", f"{r['flagged_fraction']:.0%} of {r['n_windows']}",
-                 f"{r['score']:+.3g}", r["drivers"]]
+        cells = [
+            r["recording_id"],
+            f"[{color}]{r['verdict']}[/]",
+            f"{r['flagged_fraction']:.0%} of {r['n_windows']}",
+            f"{r['score']:+.3g}",
+            r["drivers"],
+        ]
         if "label.health" in verdicts.columns:
             cells.insert(1, str(r["label.health"]))
         table.add_row(*cells)
@@ -83,15 +88,13 @@ def detect_evaluate(
     features_table: FeaturesArg,
     config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for report.json, report.md, report.html.")],
-    dataset: Annotated[
-        Optional[Path], typer.Option("--dataset", help="The MCAP dataset, for the signal figures.")
-    ] = None,
+    dataset: Annotated[Path | None, typer.Option("--dataset", help="The MCAP dataset, for the signal figures.")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel (feature set, detector) tasks.")] = 1,
 ) -> None:
     """Evaluate detectors x feature sets x protocols and write the reports."""
     from gearcm.pipelines.formats.tables import read_table
-    from gearcm.pipelines.stages.detect import evaluate_features, load_detect_section
     from gearcm.pipelines.report import summarise, write_report
+    from gearcm.pipelines.stages.detect import evaluate_features, load_detect_section
 
     section = load_detect_section(config)
     if dataset is not None and not dataset.is_dir():
@@ -99,7 +102,8 @@ def detect_evaluate(
     frame, provenance = read_table(features_table)
     started = time.perf_counter()
     result = evaluate_features(features_table, section, frame=frame, n_jobs=jobs)
-    target = write_report(out, result, frame, provenance, dataset_dir=dataset,
-                          components_dir=features_table.parent / "components")
+    target = write_report(
+        out, result, frame, provenance, dataset_dir=dataset, components_dir=features_table.parent / "components"
+    )
     print_verdict_table(summarise(result), f"{time.perf_counter() - started:.1f} s")
     typer.echo(f"wrote {target} (and report.json, report.md in {out})")

@@ -31,6 +31,8 @@ def dynamics(
         summary = run_dynamics(cfg, out, progress=progress)
     for row in summary["regimes"]:
         lam = row["lyapunov_per_mesh_period"]
-        typer.echo(f"{row['speed_rpm']:>8.0f} r/min  {row['regime']:<15} "
-                   f"lambda T_mesh = {lam if lam is None else f'{lam:+.4f}'}  impacts {row['total_impacts']}")
+        typer.echo(
+            f"{row['speed_rpm']:>8.0f} r/min  {row['regime']:<15} "
+            f"lambda T_mesh = {lam if lam is None else f'{lam:+.4f}'}  impacts {row['total_impacts']}"
+        )
     typer.echo(f"wrote {out / SUMMARY} and {len(summary['figures'])} figures ({time.perf_counter() - started:.1f} s)")

@@ -7,7 +7,7 @@ prints them (a Rich table on a terminal, plain text otherwise) and writes the pl
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -58,7 +58,7 @@ def _print_trend(table, runs_table, metric: str) -> None:
     for column in shown.columns:
         rich_table.add_column(str(column), justify="right" if column in value_columns else "left")
     worse = -1.0 if metric not in LOWER_IS_BETTER else 1.0
-    for raw, row in zip(table["change"], shown.itertuples(index=False)):
+    for raw, row in zip(table["change"], shown.itertuples(index=False), strict=True):
         cells = [str(c) for c in row]
         if raw == raw and raw != 0:
             cells[-1] = f"[{'red' if raw * worse > 0 else 'green'}]{cells[-1]}[/]"
@@ -67,15 +67,26 @@ def _print_trend(table, runs_table, metric: str) -> None:
 
 
 def history_command(
-    db: Annotated[str, typer.Option("--db", help="History database: a SQLite file, or a SQLAlchemy URL (postgresql+psycopg://USER@HOST/DBNAME).")],
-    metric: Annotated[str, typer.Option("--metric", "-m", help="Metric to follow, e.g. roc_auc, f1, tpr_at_far_5pct.")] = "roc_auc",
+    db: Annotated[
+        str,
+        typer.Option(
+            "--db", help="History database: a SQLite file, or a SQLAlchemy URL (postgresql+psycopg://USER@HOST/DBNAME)."
+        ),
+    ],
+    metric: Annotated[
+        str, typer.Option("--metric", "-m", help="Metric to follow, e.g. roc_auc, f1, tpr_at_far_5pct.")
+    ] = "roc_auc",
     last: Annotated[int, typer.Option("--last", "-n", min=1, help="Runs of each config to show.")] = 10,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="PNG to write (default: history-METRIC.png in the current directory).")] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="PNG to write (default: history-METRIC.png in the current directory).")
+    ] = None,
     no_plot: Annotated[bool, typer.Option("--no-plot", help="Print the table only.")] = False,
-    config_name: Annotated[Optional[str], typer.Option("--config-name", help="Only runs of this config (its run.name).")] = None,
-    detector: Annotated[Optional[str], typer.Option("--detector", help="Only this detector.")] = None,
-    feature_set: Annotated[Optional[str], typer.Option("--feature-set", help="Only this feature set.")] = None,
-    protocol: Annotated[Optional[str], typer.Option("--protocol", help="Only this protocol.")] = None,
+    config_name: Annotated[
+        str | None, typer.Option("--config-name", help="Only runs of this config (its run.name).")
+    ] = None,
+    detector: Annotated[str | None, typer.Option("--detector", help="Only this detector.")] = None,
+    feature_set: Annotated[str | None, typer.Option("--feature-set", help="Only this feature set.")] = None,
+    protocol: Annotated[str | None, typer.Option("--protocol", help="Only this protocol.")] = None,
 ) -> None:
     """Print the trend of a metric over the last runs in the history database and plot it."""
     with open_history(db, create=False) as history:
@@ -88,7 +99,9 @@ def history_command(
             available = stored_metrics(history)
             if metric not in available:
                 raise ConfigError(f"--metric {metric!r}: not in the history; stored metrics: {', '.join(available)}")
-            raise DataError(f"--db {history.display}: no {metric} rows match the --detector/--feature-set/--protocol filters")
+            raise DataError(
+                f"--db {history.display}: no {metric} rows match the --detector/--feature-set/--protocol filters"
+            )
     _print_trend(trend_table(data), chosen[chosen["run_id"].isin(data["run_id"])], metric)
     if not no_plot:
         target = history_plot(data, plot if plot is not None else Path(f"history-{metric}.png"))

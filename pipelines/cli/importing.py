@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -13,31 +13,65 @@ __all__ = ["import_command"]
 
 
 def import_command(
-    index: Annotated[Path, typer.Argument(help="Index CSV: one row per recording (file, health, shaft_speed_rpm, teeth_driving, labels...).")],
+    index: Annotated[
+        Path,
+        typer.Argument(
+            help="Index CSV: one row per recording (file, health, shaft_speed_rpm, teeth_driving, labels...)."
+        ),
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for the MCAP files and manifest.json.")],
-    file_format: Annotated[Optional[str], typer.Option("--format", help="csv, wav, mat or mcap (default: by extension).")] = None,
-    column: Annotated[Optional[str], typer.Option("--column", help="CSV: the column of the signal.")] = None,
-    time_column: Annotated[Optional[str], typer.Option("--time-column", help="CSV: a time column (s) giving the sample rate.")] = None,
-    sample_rate: Annotated[Optional[float], typer.Option("--sample-rate", help="Sample rate, Hz (index column sample_rate_hz overrides).")] = None,
-    channel: Annotated[Optional[int], typer.Option("--channel", help="WAV channel or MAT matrix column, from 0.")] = None,
-    variable: Annotated[Optional[str], typer.Option("--variable", help="MAT: the variable (default: the only numeric one).")] = None,
-    topic: Annotated[Optional[str], typer.Option("--topic", help="MCAP: the topic (default: the only Imu/Float64MultiArray one).")] = None,
-    axis: Annotated[Optional[str], typer.Option("--axis", help="MCAP Imu: linear_acceleration axis x, y or z.")] = None,
-    element: Annotated[
-        Optional[int], typer.Option("--index", help="MCAP Float64MultiArray: take data[N] of each message (default: the whole array as consecutive samples).")
+    file_format: Annotated[
+        str | None, typer.Option("--format", help="csv, wav, mat or mcap (default: by extension).")
     ] = None,
-    units: Annotated[str, typer.Option("--units", help="Unit of the values after --scale: m/s^2, g, mm/s^2, or 1 (uncalibrated).")] = "m/s^2",
-    scale: Annotated[float, typer.Option("--scale", help="Factor applied to the values first (e.g. a sensitivity).")] = 1.0,
+    column: Annotated[str | None, typer.Option("--column", help="CSV: the column of the signal.")] = None,
+    time_column: Annotated[
+        str | None, typer.Option("--time-column", help="CSV: a time column (s) giving the sample rate.")
+    ] = None,
+    sample_rate: Annotated[
+        float | None, typer.Option("--sample-rate", help="Sample rate, Hz (index column sample_rate_hz overrides).")
+    ] = None,
+    channel: Annotated[int | None, typer.Option("--channel", help="WAV channel or MAT matrix column, from 0.")] = None,
+    variable: Annotated[
+        str | None, typer.Option("--variable", help="MAT: the variable (default: the only numeric one).")
+    ] = None,
+    topic: Annotated[
+        str | None, typer.Option("--topic", help="MCAP: the topic (default: the only Imu/Float64MultiArray one).")
+    ] = None,
+    axis: Annotated[str | None, typer.Option("--axis", help="MCAP Imu: linear_acceleration axis x, y or z.")] = None,
+    element: Annotated[
+        int | None,
+        typer.Option(
+            "--index",
+            help="MCAP Float64MultiArray: take data[N] of each message (default: the whole array as consecutive samples).",
+        ),
+    ] = None,
+    units: Annotated[
+        str, typer.Option("--units", help="Unit of the values after --scale: m/s^2, g, mm/s^2, or 1 (uncalibrated).")
+    ] = "m/s^2",
+    scale: Annotated[
+        float, typer.Option("--scale", help="Factor applied to the values first (e.g. a sensitivity).")
+    ] = 1.0,
     force: Annotated[bool, typer.Option("--force", help="Replace a different dataset in --out.")] = False,
-    keep_going: Annotated[bool, typer.Option("--keep-going", help="Import the other rows when one fails; list the failures at the end.")] = False,
+    keep_going: Annotated[
+        bool, typer.Option("--keep-going", help="Import the other rows when one fails; list the failures at the end.")
+    ] = False,
 ) -> None:
     """Import real recordings listed in an index CSV into an MCAP dataset with a manifest."""
     from gearcm.pipelines.formats.recordings import ImportOptions
     from gearcm.pipelines.stages.importing import import_dataset
 
     options = ImportOptions(
-        file_format=file_format, column=column, time_column=time_column, sample_rate=sample_rate, channel=channel,
-        variable=variable, topic=topic, axis=axis, element=element, units=units, scale=scale,
+        file_format=file_format,
+        column=column,
+        time_column=time_column,
+        sample_rate=sample_rate,
+        channel=channel,
+        variable=variable,
+        topic=topic,
+        axis=axis,
+        element=element,
+        units=units,
+        scale=scale,
     )
     manifest = import_dataset(index, out, options, force=force, keep_going=keep_going)
     _echo_summary(manifest, out)
@@ -50,7 +84,9 @@ def _echo_summary(manifest: dict, out: Path) -> None:
     typer.echo(f"wrote {out}: {len(recordings)} recordings ({len(recordings) - cracked} healthy, {cracked} cracked)")
     for r in recordings:
         seconds = r["n_samples"] / r["sample_rate"]
-        typer.echo(f"  {r['labels']['recording_id']}: {r['labels']['health']}, {r['n_samples']} samples at {r['sample_rate']:g} Hz ({seconds:.3g} s)")
+        typer.echo(
+            f"  {r['labels']['recording_id']}: {r['labels']['health']}, {r['n_samples']} samples at {r['sample_rate']:g} Hz ({seconds:.3g} s)"
+        )
 
 
 app.command("import")(user_errors(import_command))

@@ -5,21 +5,28 @@ from __future__ import annotations
 import contextlib
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from gearcm.pipelines.cli.app import ConfigArg, SetOption, app, print_verdict_table, progress_bar, stderr_console, user_errors
-
+from gearcm.pipelines.cli.app import (
+    ConfigArg,
+    SetOption,
+    app,
+    print_verdict_table,
+    progress_bar,
+    stderr_console,
+    user_errors,
+)
 
 ExecutorOption = Annotated[
     str, typer.Option("--executor", help="Where simulate and features tasks run: local, dask or dask-local.")
 ]
 AddressOption = Annotated[
-    Optional[str], typer.Option("--address", help="Dask scheduler for --executor dask, e.g. tcp://10.0.0.5:8786.")
+    str | None, typer.Option("--address", help="Dask scheduler for --executor dask, e.g. tcp://10.0.0.5:8786.")
 ]
 RunJobsOption = Annotated[
-    Optional[int], typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")
+    int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")
 ]
 
 
@@ -35,27 +42,40 @@ def _run_with_log(config: Path, out, overrides, force, executor, address, jobs, 
             yield callback
 
     spec = ExecutorSpec(kind=executor, workers=jobs, address=address)  # type: ignore[arg-type]
-    return run_pipeline(config, out, overrides=overrides or (), force=force or (), executor=spec, wait=wait,
-                        log=lambda line: console.print(line, markup=False, highlight=False, soft_wrap=True),
-                        progress=progress, db=db, record=record)
+    return run_pipeline(
+        config,
+        out,
+        overrides=overrides or (),
+        force=force or (),
+        executor=spec,
+        wait=wait,
+        log=lambda line: console.print(line, markup=False, highlight=False, soft_wrap=True),
+        progress=progress,
+        db=db,
+        record=record,
+    )
 
 
 @app.command()
 @user_errors
 def run(
     config: ConfigArg,
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
     overrides: SetOption = None,
     force: Annotated[
-        Optional[list[str]], typer.Option("--force", help="Rerun a stage regardless: simulate, features, evaluate or all.")
+        list[str] | None, typer.Option("--force", help="Rerun a stage regardless: simulate, features, evaluate or all.")
     ] = None,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
     jobs: RunJobsOption = None,
-    wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = False,
+    wait: Annotated[
+        bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")
+    ] = False,
     db: Annotated[
-        Optional[str],
-        typer.Option("--db", help="History database for a new evaluation (default: OUT/history.sqlite); see `gearcm history`."),
+        str | None,
+        typer.Option(
+            "--db", help="History database for a new evaluation (default: OUT/history.sqlite); see `gearcm history`."
+        ),
     ] = None,
 ) -> None:
     """Run simulate, features, evaluate and the report, each stage cached by content.
@@ -65,8 +85,11 @@ def run(
     started = time.perf_counter()
     outcome = _run_with_log(config, out, overrides, force, executor, address, jobs, wait, db, "new")
     report = outcome.report_document
-    print_verdict_table(report["summary"], f"{time.perf_counter() - started:.1f} s; "
-                        + (f"ran {', '.join(outcome.ran)}" if outcome.ran else "nothing to rerun"))
+    print_verdict_table(
+        report["summary"],
+        f"{time.perf_counter() - started:.1f} s; "
+        + (f"ran {', '.join(outcome.ran)}" if outcome.ran else "nothing to rerun"),
+    )
     typer.echo(report["verdict"])
     typer.echo(f"report: {outcome.report}")
 
@@ -76,17 +99,23 @@ def run(
 def evaluate(
     config: ConfigArg,
     db: Annotated[str, typer.Option("--db", help="History database: an SQLite path or a SQLAlchemy URL (PostgreSQL).")],
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run directory (default: runs/<run.name>).")] = None,
     fail_on_regression: Annotated[
-        Optional[float],
-        typer.Option("--fail-on-regression", min=0.0, metavar="DELTA",
-                     help="Exit 3 when a metric falls by more than DELTA against the previous run of the same key."),
+        float | None,
+        typer.Option(
+            "--fail-on-regression",
+            min=0.0,
+            metavar="DELTA",
+            help="Exit 3 when a metric falls by more than DELTA against the previous run of the same key.",
+        ),
     ] = None,
     overrides: SetOption = None,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
     jobs: RunJobsOption = None,
-    wait: Annotated[bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")] = True,
+    wait: Annotated[
+        bool, typer.Option("--wait", help="Wait for another run holding --out instead of stopping.")
+    ] = True,
 ) -> None:
     """Run CONFIG (as `gearcm run`) and append its metrics to a history database.
 
@@ -99,5 +128,9 @@ def evaluate(
     if fail_on_regression is not None:
         with open_history(db) as history:
             check_regressions(history, outcome.history_run, fail_on_regression)
-        stderr_console().print(f"no metric fell by more than {fail_on_regression:g} against the previous run",
-                               markup=False, highlight=False, soft_wrap=True)
+        stderr_console().print(
+            f"no metric fell by more than {fail_on_regression:g} against the previous run",
+            markup=False,
+            highlight=False,
+            soft_wrap=True,
+        )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -24,7 +24,9 @@ def _simulate_with_progress(cfg, raw: bytes, out: Path, *, jobs=None, force: boo
 def simulate(
     config: ConfigArg,
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for the MCAP files and manifest.json.")],
-    jobs: Annotated[Optional[int], typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace a dataset of another config in --out.")] = False,
 ) -> None:
     """Simulate every recording of CONFIG into an MCAP dataset with a manifest."""
@@ -43,11 +45,14 @@ def features(
     source: Annotated[Path, typer.Argument(help="A dataset directory (with manifest.json) or a run config (TOML).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for features.parquet.")],
     config: Annotated[
-        Optional[Path], typer.Option("--config", "-c", help="Config whose [features] section to use (with a dataset).")
+        Path | None, typer.Option("--config", "-c", help="Config whose [features] section to use (with a dataset).")
     ] = None,
-    jobs: Annotated[Optional[int], typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", min=1, help="Worker processes (default: all cores).")
+    ] = None,
     keep_going: Annotated[
-        bool, typer.Option("--keep-going", help="Go on past recordings that cannot be analysed; summarise them at the end.")
+        bool,
+        typer.Option("--keep-going", help="Go on past recordings that cannot be analysed; summarise them at the end."),
     ] = False,
 ) -> None:
     """Compute per-window features (mrDMD, wavelet, Fourier, TSA indicators, EMD) into Parquet.
@@ -55,10 +60,10 @@ def features(
     Given a config, its dataset is simulated into OUT/dataset first (or reused when it is
     already there for the same config).
     """
-    from gearcm.pipelines.config import Config, load_config
-    from gearcm.pipelines.stages.features import extract_features
     from gearcm.detect.features import feature_columns
+    from gearcm.pipelines.config import Config, load_config
     from gearcm.pipelines.formats.tables import read_features
+    from gearcm.pipelines.stages.features import extract_features
 
     console = stderr_console()
     started = time.perf_counter()

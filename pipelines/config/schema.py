@@ -13,11 +13,12 @@ from typing import TYPE_CHECKING, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from gearcm.simulate import GearPairGroups, GearPairPhysical, ToothCrack
-
+from gearcm.features.methods import FeatureParams
+from gearcm.features.windows import WindowSpec
 from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.formats.recordings import OPTION_FLAGS, import_option_problems
 from gearcm.pipelines.formats.torque import torque_unit_factor
+from gearcm.simulate import GearPairGroups, GearPairPhysical, ToothCrack
 
 if TYPE_CHECKING:  # simulate.impact loads numba kernels; configs only need it to build a train
     from gearcm.simulate.impact import ImpactTrain
@@ -112,7 +113,7 @@ class WindSection(_Section):
         return value
 
     @model_validator(mode="after")
-    def _file_source_needs_path(self) -> "WindSection":
+    def _file_source_needs_path(self) -> WindSection:
         if self.source in ("openfast", "csv") and not self.path:
             raise ValueError(f"source = {self.source!r} needs path = the torque file")
         return self
@@ -130,7 +131,7 @@ class ScenarioGridSection(_Section):
     wind: list[Literal["steady", "turbulent"]] = ["steady", "turbulent"]
 
     @model_validator(mode="after")
-    def _check(self) -> "ScenarioGridSection":
+    def _check(self) -> ScenarioGridSection:
         for s in self.severities_percent:
             if not 0 < s < 100:
                 raise ValueError(f"severities_percent: each severity must be in (0, 100) %, got {s}")
@@ -153,9 +154,8 @@ class SensorSection(_Section):
         Literal["acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho", "transmission_error", "mesh_force"]
     ] = ["acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho"]
 
-
     @model_validator(mode="after")
-    def _check_snr(self) -> "SensorSection":
+    def _check_snr(self) -> SensorSection:
         if isinstance(self.snr_db, list):
             if not self.snr_db:
                 raise ValueError("snr_db: give at least one SNR, or leave it out for noise-free recordings")
@@ -206,7 +206,7 @@ class ImpactSection(_Section):
     fluctuation_phase: float = 0.0
 
     @model_validator(mode="after")
-    def _stiffness_positive(self) -> "ImpactSection":
+    def _stiffness_positive(self) -> ImpactSection:
         if self.mesh_stiffness_amplitude >= self.mesh_stiffness_mean:
             raise ValueError("mesh_stiffness_amplitude must be below mesh_stiffness_mean (k(t) > 0)")
         return self
@@ -250,7 +250,7 @@ class DynamicsSection(_Section):
     load_study: LoadStudySection | None = None
 
     @model_validator(mode="after")
-    def _check(self) -> "DynamicsSection":
+    def _check(self) -> DynamicsSection:
         if self.sweep_max_rpm <= self.sweep_min_rpm:
             raise ValueError("sweep_max_rpm must exceed sweep_min_rpm")
         if not self.speeds_rpm:
@@ -281,7 +281,7 @@ class SimulateSection(_Section):
     impact: ImpactSection | None = None
 
     @model_validator(mode="after")
-    def _check(self) -> "SimulateSection":
+    def _check(self) -> SimulateSection:
         if self.model == "impact" and self.impact is None:
             raise ValueError("model = 'impact' needs a [simulate.impact] table (see configs/impact-paper.toml)")
         if self.model != "impact" and self.impact is not None:
@@ -339,21 +339,17 @@ class WindowsSection(_Section):
     overlap: float = Field(0.5, ge=0, lt=1)
 
     @model_validator(mode="after")
-    def _one_extra(self) -> "WindowsSection":
+    def _one_extra(self) -> WindowsSection:
         if self.extra_samples is not None and self.extra_seconds is not None:
             raise ValueError("give one of extra_samples and extra_seconds, not both")
         return self
 
     def spec(self):
-        from gearcm.features.windows import WindowSpec
-
         if self.extra_seconds is not None:
             extra = {"extra_samples": None, "extra_seconds": self.extra_seconds}
         else:
             extra = {"extra_samples": 15000 if self.extra_samples is None else self.extra_samples}
-        return WindowSpec(
-            delay_revolutions=self.delay_revolutions, levels=self.levels, overlap=self.overlap, **extra
-        )
+        return WindowSpec(delay_revolutions=self.delay_revolutions, levels=self.levels, overlap=self.overlap, **extra)
 
 
 class WaveletSection(_Section):
@@ -361,7 +357,7 @@ class WaveletSection(_Section):
     mode: str = "symmetric"
 
     @model_validator(mode="after")
-    def _known(self) -> "WaveletSection":
+    def _known(self) -> WaveletSection:
         import pywt
 
         if self.wavelet not in pywt.wavelist(kind="discrete"):
@@ -402,15 +398,13 @@ class FeaturesSection(_Section):
     emd: EMDSection = EMDSection()
 
     @model_validator(mode="after")
-    def _some_method(self) -> "FeaturesSection":
+    def _some_method(self) -> FeaturesSection:
         if not self.methods:
             raise ValueError("methods: give at least one feature method")
         return self
 
     def params(self):
         """The section as the frozen :class:`gearcm.features.FeatureParams` of the library."""
-        from gearcm.features.methods import FeatureParams
-
         return FeatureParams(
             methods=tuple(self.methods),
             windows=self.windows.spec(),
@@ -427,12 +421,21 @@ class FeaturesSection(_Section):
         )
 
 
-DEFAULT_DETECTORS = ["logistic", "random_forest", "svm", "isolation_forest", "mahalanobis", "lof", "one_class_svm", "threshold"]
+DEFAULT_DETECTORS = [
+    "logistic",
+    "random_forest",
+    "svm",
+    "isolation_forest",
+    "mahalanobis",
+    "lof",
+    "one_class_svm",
+    "threshold",
+]
 DEFAULT_FEATURE_SETS = ["mrdmd", "wavelet", "fourier", "tsa", "emd"]
 
 
 def _default_protocols() -> list[str]:
-    from gearcm.detect.evaluation import PROTOCOLS
+    from gearcm.detect.evaluation import PROTOCOLS  # gearcm.detect loads scikit-learn: only when validating
 
     return list(PROTOCOLS)
 
@@ -522,7 +525,8 @@ class RecordingsSection(_Section):
             details = [
                 InitErrorDetails(
                     type=PydanticCustomError("value_error", "{message}", {"message": message}),
-                    loc=(name,), input=getattr(self, name),
+                    loc=(name,),
+                    input=getattr(self, name),
                 )
                 for name, message in problems
             ]
@@ -538,7 +542,7 @@ class Config(_Section):
     detect: DetectSection = DetectSection()
     dynamics: DynamicsSection = DynamicsSection()
 
-    def impact_train(self, **overrides) -> "ImpactTrain":
+    def impact_train(self, **overrides) -> ImpactTrain:
         """The impact-meshing train of ``[simulate.impact]`` (with ``[dynamics]``'s
         restitution, when set), as a simulate.impact.ImpactTrain."""
         if self.simulate.impact is None:

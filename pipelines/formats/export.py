@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.common import atomic_output, atomic_write_text
+from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.formats.mcap import read_recording
 
 FORMATS = (".npy", ".csv", ".parquet")

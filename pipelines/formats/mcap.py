@@ -28,9 +28,10 @@ import math
 import os
 import struct
 import zlib
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import IO, Any, Iterator, Mapping
+from typing import IO, Any
 
 import numpy as np
 from mcap.reader import make_reader
@@ -119,13 +120,9 @@ class Signal:
         _check_name(self.name)
         raw = np.asarray(self.samples)
         if raw.dtype.kind not in "iuf":
-            raise TypeError(
-                f"signal {self.name!r}: samples must be real numbers, got dtype {raw.dtype}"
-            )
+            raise TypeError(f"signal {self.name!r}: samples must be real numbers, got dtype {raw.dtype}")
         if raw.ndim != 1:
-            raise ValueError(
-                f"signal {self.name!r}: samples must be 1-D, got shape {raw.shape}"
-            )
+            raise ValueError(f"signal {self.name!r}: samples must be 1-D, got shape {raw.shape}")
         samples = np.array(raw, dtype=np.float64, copy=True)
         samples.setflags(write=False)
         object.__setattr__(self, "samples", samples)
@@ -134,9 +131,7 @@ class Signal:
             raise TypeError(f"signal {self.name!r}: sample_rate must be a number")
         rate = float(self.sample_rate)
         if not (math.isfinite(rate) and rate > 0.0):
-            raise ValueError(
-                f"signal {self.name!r}: sample_rate must be finite and > 0 Hz, got {rate!r}"
-            )
+            raise ValueError(f"signal {self.name!r}: sample_rate must be finite and > 0 Hz, got {rate!r}")
         object.__setattr__(self, "sample_rate", rate)
 
         if isinstance(self.start_time, bool):
@@ -218,9 +213,7 @@ class Recording:
                 or not isinstance(item[0], str)
                 or not isinstance(item[1], (bytes, bytearray, memoryview))
             ):
-                raise TypeError(
-                    f"attachments[{name!r}] must be a (media_type: str, data: bytes) tuple"
-                )
+                raise TypeError(f"attachments[{name!r}] must be a (media_type: str, data: bytes) tuple")
 
 
 @dataclass(frozen=True)
@@ -269,9 +262,7 @@ def _stamp_ns(start_time: float, first_sample: int, sample_rate: float) -> int:
     return int(round((start_time + first_sample / sample_rate) * 1e9))
 
 
-def encode_signal_block(
-    stamp_ns: int, sample_rate: float, first_sample: int, unit: str, samples: np.ndarray
-) -> bytes:
+def encode_signal_block(stamp_ns: int, sample_rate: float, first_sample: int, unit: str, samples: np.ndarray) -> bytes:
     """Serialize one ``gearcm/msg/SignalBlock`` as little-endian CDR (with header)."""
     unit_b = unit.encode("utf-8") + b"\x00"
     values = np.ascontiguousarray(samples, dtype="<f8")
@@ -310,8 +301,7 @@ def decode_signal_block(data: bytes) -> tuple[int, float, int, str, np.ndarray]:
         raise ValueError(f"block of {n} bytes is too short for a SignalBlock")
     if bytes(view[:2]) != _CDR_LE_HEADER[:2]:
         raise ValueError(
-            f"unsupported CDR encapsulation {bytes(view[:4]).hex(' ')} "
-            "(expected little-endian CDR 00 01 00 00)"
+            f"unsupported CDR encapsulation {bytes(view[:4]).hex(' ')} (expected little-endian CDR 00 01 00 00)"
         )
     stamp_ns, sample_rate, first_sample, unit_len = _BLOCK_HEAD.unpack_from(view, 4)
     pos = _BLOCK_HEAD.size  # relative to the payload
@@ -336,9 +326,7 @@ def decode_signal_block(data: bytes) -> tuple[int, float, int, str, np.ndarray]:
         pos = _align(pos, 8)
     end = pos + 8 * count
     if end > n - 4:
-        raise ValueError(
-            f"samples sequence of {count} values needs {end + 4} bytes, block has {n}"
-        )
+        raise ValueError(f"samples sequence of {count} values needs {end + 4} bytes, block has {n}")
     if n - 4 - end > 7:
         raise ValueError(f"{n - 4 - end} unexpected trailing bytes after the samples")
     samples = np.frombuffer(view, dtype="<f8", count=count, offset=4 + pos)
@@ -429,9 +417,7 @@ def write_recording(
             )
         for stamp, order, block, first in plan:
             sig = signals[order]
-            data = encode_signal_block(
-                stamp, sig.sample_rate, first, sig.unit, sig.samples[first : first + block_size]
-            )
+            data = encode_signal_block(stamp, sig.sample_rate, first, sig.unit, sig.samples[first : first + block_size])
             writer.add_message(
                 channel_id=channel_ids[order],
                 log_time=stamp,
@@ -477,9 +463,7 @@ def _open_checked(path: PathLike) -> IO[bytes]:
             if head != _MCAP_MAGIC:
                 if size == 0:
                     raise DatasetFileError(p, "not an MCAP file: the file is empty")
-                raise DatasetFileError(
-                    p, f"not an MCAP file: bad magic bytes {head[:8]!r} (expected {_MCAP_MAGIC!r})"
-                )
+                raise DatasetFileError(p, f"not an MCAP file: bad magic bytes {head[:8]!r} (expected {_MCAP_MAGIC!r})")
             tail = b""
             if size >= 2 * len(_MCAP_MAGIC):
                 fh.seek(-len(_MCAP_MAGIC), io.SEEK_END)
@@ -560,13 +544,10 @@ def _wrap_errors(path: PathLike, what: str) -> Iterator[None]:
     except MemoryError:
         raise DatasetFileError(
             path,
-            f"not enough memory while {what}: a corrupt length field, or a recording too large "
-            "for this machine",
+            f"not enough memory while {what}: a corrupt length field, or a recording too large for this machine",
         ) from None
     except Exception as exc:  # mcap, struct, zstandard, zlib, unicode, ... errors
-        raise DatasetFileError(
-            path, f"corrupt MCAP file while {what}: {type(exc).__name__}: {exc}"
-        ) from exc
+        raise DatasetFileError(path, f"corrupt MCAP file while {what}: {type(exc).__name__}: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -628,9 +609,7 @@ def _gearcm_channels(path: str, summary: Any) -> tuple[dict[str, _ChannelInfo], 
         channels[name] = _ChannelInfo(cid, name, ch.topic, md["unit"], rate, n, start, bsize)
     if not channels:
         found = ", ".join(sorted(others)) if others else "(none)"
-        raise DatasetFileError(
-            path, f"foreign MCAP: no gearcm channels (schema {SCHEMA_NAME}); found topics: {found}"
-        )
+        raise DatasetFileError(path, f"foreign MCAP: no gearcm channels (schema {SCHEMA_NAME}); found topics: {found}")
     return channels, tuple(sorted(others))
 
 
@@ -694,9 +673,7 @@ def read_recording(path: PathLike, signals: list[str] | None = None) -> Recordin
         next_first: dict[int, int] = {cid: 0 for cid in by_id}
 
         with _wrap_errors(p, "reading messages"):
-            messages = reader.iter_messages(
-                topics=[channels[n].topic for n in wanted], log_time_order=False
-            )
+            messages = reader.iter_messages(topics=[channels[n].topic for n in wanted], log_time_order=False)
             for _schema, channel, message in messages:
                 info = by_id.get(channel.id)
                 if info is None:
@@ -720,9 +697,7 @@ def read_recording(path: PathLike, signals: list[str] | None = None) -> Recordin
                         p, f"{where}: sample_rate {rate!r} differs from the channel's {info.sample_rate!r}"
                     )
                 if unit != info.unit:
-                    raise DatasetFileError(
-                        p, f"{where}: unit {unit!r} differs from the channel's {info.unit!r}"
-                    )
+                    raise DatasetFileError(p, f"{where}: unit {unit!r} differs from the channel's {info.unit!r}")
                 want_ns = _stamp_ns(info.start_time, first, rate)
                 if abs(stamp - want_ns) > max(1.0, 0.5e9 / rate):
                     raise DatasetFileError(

@@ -57,10 +57,7 @@ def torque_unit_factor(unit: str) -> float:
     """
     key = _normalise_unit(str(unit))
     if key not in _TORQUE_UNITS:
-        raise ValueError(
-            f"unsupported torque unit {unit!r}; expected N m (N-m, Nm, N·m) "
-            "or kN m (kN-m, kNm, kN·m)"
-        )
+        raise ValueError(f"unsupported torque unit {unit!r}; expected N m (N-m, Nm, N·m) or kN m (kN-m, kNm, kN·m)")
     return _TORQUE_UNITS[key]
 
 
@@ -95,9 +92,7 @@ def header_and_delimiter(lines: Iterable[str]) -> tuple[int, str, str] | None:
     return None
 
 
-def locate_column(
-    names: list[str], wanted: str, role: str, error: type[Exception], path: str | Path
-) -> int:
+def locate_column(names: list[str], wanted: str, role: str, error: type[Exception], path: str | Path) -> int:
     """Index in ``names`` of ``wanted`` (stripped; exact match first, then case-insensitive).
 
     Raises ``error`` with ``"{path}: {role} column {wanted!r} not found; available columns: ..."``.
@@ -123,13 +118,9 @@ def _parse_number(token: str, path: Path, line_number: int, column: str) -> floa
     try:
         value = float(token)
     except ValueError:
-        raise TorqueFileError(
-            f"{path}, line {line_number}: non-numeric value {token!r} in column {column!r}"
-        ) from None
+        raise TorqueFileError(f"{path}, line {line_number}: non-numeric value {token!r} in column {column!r}") from None
     if not math.isfinite(value):
-        raise TorqueFileError(
-            f"{path}, line {line_number}: non-finite value {token!r} in column {column!r}"
-        )
+        raise TorqueFileError(f"{path}, line {line_number}: non-finite value {token!r} in column {column!r}")
     return value
 
 
@@ -166,14 +157,9 @@ def _find_openfast_header(lines: list[str], path: Path) -> tuple[int, list[str],
     line with as many parenthesised units as there are names (a free-text header line may
     also start with "Time").
     """
-    candidates = [
-        i for i, line in enumerate(lines) if line.split() and line.split()[0].lower() == "time"
-    ]
+    candidates = [i for i, line in enumerate(lines) if line.split() and line.split()[0].lower() == "time"]
     if not candidates:
-        raise TorqueFileError(
-            f"{path}: no channel header found; "
-            "expected a line of channel names starting with 'Time'"
-        )
+        raise TorqueFileError(f"{path}: no channel header found; expected a line of channel names starting with 'Time'")
     for i in candidates:
         names = lines[i].split()
         units = re.findall(r"\(([^()]*)\)", lines[i + 1]) if i + 1 < len(lines) else []
@@ -222,9 +208,7 @@ def read_openfast_out(path: str | Path, channel: str) -> tuple[np.ndarray, np.nd
     else:
         folded = [n.lower() for n in names]
         if str(channel).lower() not in folded:
-            raise TorqueFileError(
-                f"{path}: channel {channel!r} not found; available channels: {_available(names)}"
-            )
+            raise TorqueFileError(f"{path}: channel {channel!r} not found; available channels: {_available(names)}")
         column = folded.index(str(channel).lower())
     if units[0].strip().lower() not in ("s", "sec"):
         raise TorqueFileError(f"{path}: expected the Time channel in (s), found ({units[0]})")
@@ -242,9 +226,7 @@ def read_openfast_out(path: str | Path, channel: str) -> tuple[np.ndarray, np.nd
         if not tokens:
             continue
         if len(tokens) <= column:
-            raise TorqueFileError(
-                f"{path}, line {line_number}: expected {len(names)} columns, found {len(tokens)}"
-            )
+            raise TorqueFileError(f"{path}, line {line_number}: expected {len(names)} columns, found {len(tokens)}")
         time.append(_parse_number(tokens[0], path, line_number, names[0]))
         torque.append(_parse_number(tokens[column], path, line_number, names[column]))
         line_numbers.append(line_number)
@@ -313,12 +295,8 @@ def read_torque_csv(
         if not row or all(not cell.strip() for cell in row) or row[0].lstrip().startswith("#"):
             continue
         if len(row) < needed:
-            raise TorqueFileError(
-                f"{path}, line {line_number}: expected at least {needed} columns, found {len(row)}"
-            )
+            raise TorqueFileError(f"{path}, line {line_number}: expected at least {needed} columns, found {len(row)}")
         time.append(_parse_number(row[time_index].strip(), path, line_number, names[time_index]))
-        torque.append(
-            _parse_number(row[torque_index].strip(), path, line_number, names[torque_index])
-        )
+        torque.append(_parse_number(row[torque_index].strip(), path, line_number, names[torque_index]))
         line_numbers.append(line_number)
     return _finish(path, time, torque, line_numbers, factor)

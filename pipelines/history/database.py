@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from gearcm import __version__
-from gearcm.pipelines.common import utc_now
+from gearcm.pipelines.common import json_safe, utc_now
 from gearcm.pipelines.errors import ConfigError, DataError
 
 __all__ = [
@@ -88,19 +88,21 @@ class _Tables(NamedTuple):
     metrics: Any
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _tables() -> _Tables:
     """The schema (built on first use, so that importing this module stays cheap)."""
     from sqlalchemy import Column, Float, ForeignKey, Index, Integer, MetaData, PrimaryKeyConstraint, Table, Text
 
     metadata = MetaData()
     schema = Table(
-        "gearcm_schema", metadata,
+        "gearcm_schema",
+        metadata,
         Column("version", Integer, primary_key=True, autoincrement=False),
         Column("created_at", Text, nullable=False),
     )
     runs_table = Table(
-        "gearcm_runs", metadata,
+        "gearcm_runs",
+        metadata,
         Column("run_id", Integer, primary_key=True, autoincrement=True),
         Column("timestamp", Text, nullable=False),
         Column("config_name", Text, nullable=False),
@@ -116,7 +118,8 @@ def _tables() -> _Tables:
         sqlite_autoincrement=True,  # never reuse a run_id
     )
     metrics = Table(
-        "gearcm_metrics", metadata,
+        "gearcm_metrics",
+        metadata,
         Column("run_id", Integer, ForeignKey("gearcm_runs.run_id", ondelete="CASCADE"), nullable=False),
         Column("detector", Text, nullable=False),
         Column("feature_set", Text, nullable=False),
@@ -160,7 +163,7 @@ class History:
         """Release the database connections."""
         self.engine.dispose()
 
-    def __enter__(self) -> "History":
+    def __enter__(self) -> History:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -235,7 +238,9 @@ def _engine(url, shown: str):
     from sqlalchemy.exc import NoSuchModuleError
 
     sqlite = url.get_backend_name() == "sqlite"
-    options: dict[str, Any] = {"connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S} if sqlite else {"connect_timeout": 10}}
+    options: dict[str, Any] = {
+        "connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S} if sqlite else {"connect_timeout": 10}
+    }
     try:
         engine = create_engine(url, **options)
     except (NoSuchModuleError, ImportError) as error:
@@ -277,8 +282,14 @@ def _transaction(history: History, work: Callable[[Any], Any], *, write: bool) -
             if attempt == WRITE_ATTEMPTS or not _retryable(error):
                 raise _database_error(history, error) from error
             pause = min(2.0, 0.05 * 2**attempt) * (0.5 + random.random())
-            log.warning("%s: %s; retrying in %.2f s (attempt %d of %d)", history.display,
-                        str(error.orig).strip(), pause, attempt + 1, WRITE_ATTEMPTS)
+            log.warning(
+                "%s: %s; retrying in %.2f s (attempt %d of %d)",
+                history.display,
+                str(error.orig).strip(),
+                pause,
+                attempt + 1,
+                WRITE_ATTEMPTS,
+            )
             time.sleep(pause)
 
 
@@ -315,19 +326,25 @@ def _prepare_schema(history: History, create: bool) -> None:
         if t.schema.name in names:
             versions = sorted(row[0] for row in connection.execute(select(t.schema.c.version)))
             if versions != [SCHEMA_VERSION]:
-                raise DataError(f"--db {history.display}: history schema version {versions}; this gearcm "
-                                f"({__version__}) reads version {SCHEMA_VERSION}")
+                raise DataError(
+                    f"--db {history.display}: history schema version {versions}; this gearcm "
+                    f"({__version__}) reads version {SCHEMA_VERSION}"
+                )
             if not ours <= names:
-                raise DataError(f"--db {history.display}: damaged gearcm history: tables "
-                                f"{sorted(ours - names)} are missing")
+                raise DataError(
+                    f"--db {history.display}: damaged gearcm history: tables {sorted(ours - names)} are missing"
+                )
             return
         if names:
             listing = ", ".join(sorted(names)[:8]) + (", ..." if len(names) > 8 else "")
-            raise DataError(f"--db {history.display}: not a gearcm history (no {t.schema.name} table; it holds "
-                            f"{listing}); give an empty database or an existing history")
+            raise DataError(
+                f"--db {history.display}: not a gearcm history (no {t.schema.name} table; it holds "
+                f"{listing}); give an empty database or an existing history"
+            )
         if not create:
-            raise DataError(f"--db {history.display}: the database holds no gearcm history yet "
-                            "(gearcm evaluate --db creates it)")
+            raise DataError(
+                f"--db {history.display}: the database holds no gearcm history yet (gearcm evaluate --db creates it)"
+            )
         t.metadata.create_all(connection)
         connection.execute(insert(t.schema).values(version=SCHEMA_VERSION, created_at=utc_now()))
 
@@ -388,7 +405,9 @@ def source_commit() -> str | None:
     try:
         out = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--show-toplevel", "--verify", "HEAD"],
-            capture_output=True, text=True, timeout=10,
+            capture_output=True,
+            text=True,
+            timeout=10,
         )
     except (OSError, subprocess.SubprocessError):
         return None
@@ -432,13 +451,21 @@ class RunProvenance:
     details: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("config_name", "config_hash", "dataset_hash", "features_hash", "code_version", "host", "timestamp"):
+        for name in (
+            "config_name",
+            "config_hash",
+            "dataset_hash",
+            "features_hash",
+            "code_version",
+            "host",
+            "timestamp",
+        ):
             value = getattr(self, name)
             if not isinstance(value, str) or not value:
                 raise ValueError(f"provenance {name} must be a non-empty string, got {value!r}")
 
     @classmethod
-    def of(cls, provenance: "RunProvenance | Mapping[str, Any]") -> "RunProvenance":
+    def of(cls, provenance: RunProvenance | Mapping[str, Any]) -> RunProvenance:
         """A RunProvenance from itself or from a mapping of its fields.
 
         Raises
@@ -456,7 +483,6 @@ class RunProvenance:
 
     def row(self) -> dict[str, Any]:
         """The gearcm_runs columns (details as JSON)."""
-        from gearcm.pipelines.common import json_safe
 
         values = asdict(self)
         values["details"] = json.dumps(json_safe(dict(self.details)), sort_keys=True)
@@ -485,7 +511,6 @@ def metric_rows(metrics) -> list[dict[str, Any]]:
         Columns are missing, there is no pooled row, or a key repeats (e.g. the stacked
         tables of :func:`detect.evaluation.evaluate_by_frame`).
     """
-    from gearcm.pipelines.common import json_safe
 
     missing = [c for c in _METRIC_COLUMNS if c not in getattr(metrics, "columns", ())]
     if missing:

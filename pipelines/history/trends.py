@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from gearcm.pipelines.common import atomic_write_bytes
 from gearcm.pipelines.errors import ConfigError, RegressionError
 from gearcm.pipelines.history.database import KEY, History, _read, _run, _tables, runs
 
@@ -44,8 +45,21 @@ REGRESSION_EXIT_CODE = RegressionError.exit_code  # 3
 LOWER_IS_BETTER = frozenset({"false_alarm_rate"})
 _TOLERANCE = 1e-12  # a change of exactly DELTA is not a regression despite rounding
 #: The columns of a :func:`trend` table.
-TREND_COLUMNS = ["run_id", "timestamp", "config_name", "dataset_hash", "code_version", "git_commit",
-                 "detector", "feature_set", "protocol", "metric", "value", "ci_low", "ci_high"]
+TREND_COLUMNS = [
+    "run_id",
+    "timestamp",
+    "config_name",
+    "dataset_hash",
+    "code_version",
+    "git_commit",
+    "detector",
+    "feature_set",
+    "protocol",
+    "metric",
+    "value",
+    "ci_low",
+    "ci_high",
+]
 
 
 # --------------------------------------------------------------------------- trend
@@ -97,8 +111,21 @@ def trend(
         return pd.DataFrame(columns=TREND_COLUMNS)
     r, m = t.runs, t.metrics
     statement = (
-        select(r.c.run_id, r.c.timestamp, r.c.config_name, r.c.dataset_hash, r.c.code_version, r.c.git_commit,
-               m.c.detector, m.c.feature_set, m.c.protocol, m.c.metric, m.c.value, m.c.ci_low, m.c.ci_high)
+        select(
+            r.c.run_id,
+            r.c.timestamp,
+            r.c.config_name,
+            r.c.dataset_hash,
+            r.c.code_version,
+            r.c.git_commit,
+            m.c.detector,
+            m.c.feature_set,
+            m.c.protocol,
+            m.c.metric,
+            m.c.value,
+            m.c.ci_low,
+            m.c.ci_high,
+        )
         .join(m, m.c.run_id == r.c.run_id)
         .where(m.c.metric == metric, r.c.run_id.in_([int(i) for i in chosen["run_id"]]))
     )
@@ -201,8 +228,10 @@ class Regression:
     def describe(self) -> str:
         """One line for a person: the key, both values, the change and both runs."""
         now = "no value" if self.value is None else f"{self.value:.4f} ({self.change:+.4f})"
-        return (f"{self.detector} / {self.feature_set} / {self.protocol} {self.metric}: "
-                f"{self.previous_value:.4f} in run {self.previous_run_id} -> {now} in run {self.run_id}")
+        return (
+            f"{self.detector} / {self.feature_set} / {self.protocol} {self.metric}: "
+            f"{self.previous_value:.4f} in run {self.previous_run_id} -> {now} in run {self.run_id}"
+        )
 
 
 def _is_regression(metric: str, value: float | None, previous: float, delta: float) -> bool:
@@ -262,9 +291,12 @@ def regressions(history: History, run_id: int, delta: float, metrics: Sequence[s
         .group_by(*(m.c[k] for k in KEY))
         .subquery()
     )
-    previous = _read(history, select(*(latest.c[k] for k in KEY), latest.c.previous_run_id,
-                                     m.c.value.label("previous_value")).join(
-        m, and_(m.c.run_id == latest.c.previous_run_id, *(m.c[k] == latest.c[k] for k in KEY))))
+    previous = _read(
+        history,
+        select(*(latest.c[k] for k in KEY), latest.c.previous_run_id, m.c.value.label("previous_value")).join(
+            m, and_(m.c.run_id == latest.c.previous_run_id, *(m.c[k] == latest.c[k] for k in KEY))
+        ),
+    )
     if current.empty or previous.empty:
         return []
     pairs = current.merge(previous, on=list(KEY), how="inner").sort_values(list(KEY), kind="stable")
@@ -272,13 +304,24 @@ def regressions(history: History, run_id: int, delta: float, metrics: Sequence[s
     for row in pairs.to_dict("records"):
         value = None if row["value"] is None or row["value"] != row["value"] else float(row["value"])
         if _is_regression(row["metric"], value, float(row["previous_value"]), delta):
-            found.append(Regression(row["detector"], row["feature_set"], row["protocol"], row["metric"], value,
-                                    float(row["previous_value"]), int(run_id), int(row["previous_run_id"])))
+            found.append(
+                Regression(
+                    row["detector"],
+                    row["feature_set"],
+                    row["protocol"],
+                    row["metric"],
+                    value,
+                    float(row["previous_value"]),
+                    int(run_id),
+                    int(row["previous_run_id"]),
+                )
+            )
     return found
 
 
-def check_regressions(history: History, run_id: int, delta: float, *, metrics: Sequence[str] | None = None,
-                      max_listed: int = 20) -> list[Regression]:
+def check_regressions(
+    history: History, run_id: int, delta: float, *, metrics: Sequence[str] | None = None, max_listed: int = 20
+) -> list[Regression]:
     """``gearcm evaluate --fail-on-regression DELTA``: fail when run ``run_id`` regressed.
 
     Parameters
@@ -357,8 +400,6 @@ def history_plot(trend_df, path: str | os.PathLike, *, max_bands: int = 6, max_l
     """
     from matplotlib.figure import Figure
 
-    from gearcm.pipelines.common import atomic_write_bytes
-
     if trend_df.empty:
         raise ValueError("history_plot: the trend table is empty")
     labels = _run_labels(trend_df)
@@ -367,8 +408,10 @@ def history_plot(trend_df, path: str | os.PathLike, *, max_bands: int = 6, max_l
     several_configs = trend_df["config_name"].nunique() > 1
     fig = Figure(figsize=(10, 0.8 + 2.8 * len(protocols)), layout="constrained")
     axes = fig.subplots(len(protocols), 1, sharex=True, squeeze=False)[:, 0]
-    for ax, protocol in zip(axes, protocols):
-        lines = list(trend_df[trend_df["protocol"] == protocol].groupby(["config_name", "detector", "feature_set"], sort=True))
+    for ax, protocol in zip(axes, protocols, strict=True):
+        lines = list(
+            trend_df[trend_df["protocol"] == protocol].groupby(["config_name", "detector", "feature_set"], sort=True)
+        )
         for (config_name, detector, feature_set), block in lines:
             block = block.sort_values("run_id")
             x = [position[int(run)] for run in block["run_id"]]
@@ -389,4 +432,3 @@ def history_plot(trend_df, path: str | os.PathLike, *, max_bands: int = 6, max_l
     target.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(target, buffer.getvalue())
     return target
-

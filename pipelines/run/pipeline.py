@@ -25,8 +25,8 @@ with a message naming the directory and the holder.
 from __future__ import annotations
 
 import contextlib
-import json
 import hashlib
+import json
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -35,10 +35,15 @@ from pathlib import Path
 from typing import Any, Literal
 
 from gearcm import __version__
+from gearcm.pipelines.common import atomic_write_json, section_hash, sha256_file, utc_now
 from gearcm.pipelines.config import Config, load_config, resolved
 from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.executors import ExecutorSpec, TaskPool, open_pool
+from gearcm.pipelines.formats.manifest import read_manifest
+from gearcm.pipelines.formats.recordings import ImportOptions, read_index
+from gearcm.pipelines.formats.tables import read_table
 from gearcm.pipelines.history import History, RunProvenance, append_evaluation, open_history
+from gearcm.pipelines.report import write_report
 from gearcm.pipelines.run.lock import (
     LOCK_FILE,
     LOCK_FORMAT,
@@ -51,9 +56,10 @@ from gearcm.pipelines.run.lock import (
     run_directory_lock,
     stage_key,
 )
-from gearcm.pipelines.formats.manifest import read_manifest
-from gearcm.pipelines.common import section_hash, utc_now
-from gearcm.pipelines.common import atomic_write_json, sha256_file
+from gearcm.pipelines.stages.detect import evaluate_features
+from gearcm.pipelines.stages.features import extract_features
+from gearcm.pipelines.stages.importing import import_dataset
+from gearcm.pipelines.stages.simulate import simulate_dataset
 
 __all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
 
@@ -62,8 +68,12 @@ DATASET_DIR, FEATURES_DIR, REPORT_DIR = "dataset", "features", "report"
 HISTORY_FILE = "history.sqlite"  # the embedded default history database of a run directory
 
 # The config sections each stage is built from.
-_SECTIONS = {"simulate": ("run", "simulate"), "import": ("run", "recordings"), "features": ("features",),
-             "evaluate": ("detect",)}
+_SECTIONS = {
+    "simulate": ("run", "simulate"),
+    "import": ("run", "recordings"),
+    "features": ("features",),
+    "evaluate": ("detect",),
+}
 
 
 def run_stages(config: Config) -> tuple[str, str, str]:
@@ -121,14 +131,22 @@ def record_evaluation(history: History, outcome: RunOutcome, config_path: Path, 
     report = outcome.report_document
     metrics = pd.DataFrame(report["metrics"]).astype({"value": float, "ci_low": float, "ci_high": float})
     provenance = report["provenance"]
-    return append_evaluation(history, result_metrics=metrics, provenance=RunProvenance(
-        config_name=outcome.config.run.name,
-        config_hash=section_hash(resolved(outcome.config)),
-        dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
-        features_hash=provenance.get("gearcm.features_config_hash", ""),
-        details={"config_path": str(config_path), "overrides": list(overrides), "run_dir": str(outcome.out),
-                 "stages_run": outcome.ran},
-    ))
+    return append_evaluation(
+        history,
+        result_metrics=metrics,
+        provenance=RunProvenance(
+            config_name=outcome.config.run.name,
+            config_hash=section_hash(resolved(outcome.config)),
+            dataset_hash=provenance.get("gearcm.dataset_manifest_sha256", ""),
+            features_hash=provenance.get("gearcm.features_config_hash", ""),
+            details={
+                "config_path": str(config_path),
+                "overrides": list(overrides),
+                "run_dir": str(outcome.out),
+                "stages_run": outcome.ran,
+            },
+        ),
+    )
 
 
 def stage_sections(config: Config, stage: str) -> dict[str, Any]:
@@ -146,8 +164,6 @@ def _external_inputs(config: Config, config_path: Path) -> dict[str, str]:
     """Files a config points at, by content: a torque file; the index CSV and every
     recording it lists."""
     if config.recordings is not None:
-        from gearcm.pipelines.formats.recordings import read_index
-
         index = recordings_index(config, config_path)
         rows, raw = read_index(index)
         inputs = {f"index {index.name}": hashlib.sha256(raw).hexdigest()}
@@ -232,8 +248,18 @@ def run_pipeline(
     return outcome
 
 
-def _build(config_path: Path, config: Config, raw: bytes, out: Path, overrides: Sequence[str], forced: set[str],
-           executor: ExecutorSpec, wait: bool, log: Callable[[str], None], progress) -> RunOutcome:
+def _build(
+    config_path: Path,
+    config: Config,
+    raw: bytes,
+    out: Path,
+    overrides: Sequence[str],
+    forced: set[str],
+    executor: ExecutorSpec,
+    wait: bool,
+    log: Callable[[str], None],
+    progress,
+) -> RunOutcome:
     stages = run_stages(config)
     outcome = RunOutcome(out, config)
     with run_directory_lock(out, wait=wait):
@@ -242,7 +268,11 @@ def _build(config_path: Path, config: Config, raw: bytes, out: Path, overrides: 
         lock = {
             "format": LOCK_FORMAT,
             "package_version": __version__,
-            "config": {"path": str(config_path), "sha256": hashlib.sha256(raw).hexdigest(), "overrides": list(overrides)},
+            "config": {
+                "path": str(config_path),
+                "sha256": hashlib.sha256(raw).hexdigest(),
+                "overrides": list(overrides),
+            },
             "stages": dict(lock.get("stages", {})),
         }
         atomic_write_json(out / LOCK_FILE, lock)
@@ -309,35 +339,32 @@ def _stage_progress(progress, stage):
     return progress(stage) if progress is not None else contextlib.nullcontext(None)
 
 
-def _build_stage(stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor,
-                 config_path: Path) -> None:
+def _build_stage(
+    stage: str, config: Config, raw: bytes, out: Path, pool: TaskPool, progress, executor, config_path: Path
+) -> None:
     if stage == "import":
-        from gearcm.pipelines.formats.recordings import ImportOptions
-        from gearcm.pipelines.stages.importing import import_dataset
-
         options = ImportOptions(**config.recordings.model_dump(exclude={"index"}))
         with _stage_progress(progress, stage) as callback:
-            import_dataset(recordings_index(config, config_path), out / DATASET_DIR, options, force=True,
-                           progress=callback)
+            import_dataset(
+                recordings_index(config, config_path), out / DATASET_DIR, options, force=True, progress=callback
+            )
     elif stage == "simulate":
-        from gearcm.pipelines.stages.simulate import simulate_dataset
-
         with _stage_progress(progress, stage) as callback:
             # The run owns OUT/dataset: a changed config replaces the earlier dataset.
             simulate_dataset(config, raw, out / DATASET_DIR, force=True, progress=callback, pool=pool)
     elif stage == "features":
-        from gearcm.pipelines.stages.features import extract_features
-
         with _stage_progress(progress, stage) as callback:
             extract_features(out / DATASET_DIR, config.features, out / FEATURES_DIR, progress=callback, pool=pool)
     else:
-        from gearcm.pipelines.stages.detect import evaluate_features
-        from gearcm.pipelines.formats.tables import read_table
-        from gearcm.pipelines.report import write_report
-
         features_path = out / FEATURES_DIR / "features.parquet"
         frame, provenance = read_table(features_path)
         workers = executor.workers if executor.kind == "local" else None
         result = evaluate_features(features_path, config.detect, frame=frame, n_jobs=workers or os.cpu_count() or 1)
-        write_report(out / REPORT_DIR, result, frame, provenance, dataset_dir=out / DATASET_DIR,
-                     components_dir=out / FEATURES_DIR / "components")
+        write_report(
+            out / REPORT_DIR,
+            result,
+            frame,
+            provenance,
+            dataset_dir=out / DATASET_DIR,
+            components_dir=out / FEATURES_DIR / "components",
+        )

@@ -26,14 +26,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from gearcm import __version__
+from gearcm.detect.detectors import DETECTORS, aggregate_by_recording, make_detector
+from gearcm.detect.evaluation import DetectorSpec, EvaluationParams, EvaluationResult, evaluate, protocol_folds
+from gearcm.detect.features import feature_columns, resolve_feature_set, select
+from gearcm.detect.groups import cracked_labels, physical_groups
+from gearcm.pipelines.common import atomic_output
 from gearcm.pipelines.config import DetectSection, load_config
 from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.common import atomic_output
-from gearcm.detect.features import feature_columns
 from gearcm.pipelines.formats.tables import read_table
 
 MODEL_FORMAT = "gearcm-model/1"
+
 
 def load_detect_section(path: str | Path | None) -> DetectSection:
     """The ``[detect]`` section of the run config ``path`` (defaults when path is None)."""
@@ -64,7 +69,6 @@ def detector_params(name: str, section: DetectSection, columns: list[str] | None
     """Parameters of detector ``name`` taken from the section: the false-alarm rate of the
     novelty and threshold detectors, and the threshold detector's feature (when it is one of
     ``columns``; otherwise the feature is chosen on the training data)."""
-    from gearcm.detect.detectors import DETECTORS
 
     valid = DETECTORS[name]().get_params()
     params: dict[str, Any] = {}
@@ -76,7 +80,6 @@ def detector_params(name: str, section: DetectSection, columns: list[str] | None
 
 
 def _labels(frame, path):
-    from gearcm.detect.groups import cracked_labels, physical_groups
 
     try:
         y = cracked_labels(frame)
@@ -86,7 +89,6 @@ def _labels(frame, path):
 
 
 def _columns(frame, feature_set: str, path) -> list[str]:
-    from gearcm.detect.features import resolve_feature_set
 
     try:
         columns = resolve_feature_set(frame, feature_set)
@@ -111,9 +113,6 @@ def train_model(
     atomically (module docstring). Returns the bundle's summary (everything but the
     fitted detector)."""
     import joblib
-
-    from gearcm.detect.detectors import DETECTORS, make_detector
-    from gearcm.detect.features import select
 
     if detector not in DETECTORS:
         raise ConfigError(f"--detector: unknown detector {detector!r}; expected one of {sorted(DETECTORS)}")
@@ -190,7 +189,11 @@ def check_compatible(bundle: dict[str, Any], frame, provenance: dict[str, str], 
         missing = [n for n in exp_names if n not in act_names]
         extra = [n for n in act_names if n not in exp_names]
         exp_types, act_types = dict(expected), dict(actual)
-        retyped = [f"{n} ({exp_types[n]} -> {act_types[n]})" for n in exp_names if n in act_types and exp_types[n] != act_types[n]]
+        retyped = [
+            f"{n} ({exp_types[n]} -> {act_types[n]})"
+            for n in exp_names
+            if n in act_types and exp_types[n] != act_types[n]
+        ]
 
         def listing(items):
             return ", ".join(items[:10]) + (f", ... ({len(items)} in all)" if len(items) > 10 else "")
@@ -211,7 +214,8 @@ def check_compatible(bundle: dict[str, Any], frame, provenance: dict[str, str], 
         )
     if problems:
         raise DataError(
-            f"{features_path}: does not match the features the model {model_path} was trained on: " + "; ".join(problems)
+            f"{features_path}: does not match the features the model {model_path} was trained on: "
+            + "; ".join(problems)
         )
 
 
@@ -226,9 +230,6 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
     names), and label.health / label.scenario when the table has them.
     """
     import pandas as pd
-
-    from gearcm.detect.detectors import aggregate_by_recording
-    from gearcm.detect.features import select
 
     bundle = load_model(model_path)
     frame, provenance = read_table(features_path)
@@ -262,9 +263,7 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
             "max_score": out["max_score"].astype(float),
         }
     )
-    result["drivers"] = [
-        "; ".join(f"{n} ({v:+.3g})" for n, v in drivers.get(r, [])) for r in result["recording_id"]
-    ]
+    result["drivers"] = ["; ".join(f"{n} ({v:+.3g})" for n, v in drivers.get(r, [])) for r in result["recording_id"]]
     result["driver_features"] = [[n for n, _ in drivers.get(r, [])] for r in result["recording_id"]]
     for column in ("label.health", "label.scenario"):
         if column in out.columns:
@@ -276,14 +275,15 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
 
 
 def _usable_protocols(frame, protocols, y, groups) -> tuple[list[str], list[dict]]:
-    from gearcm.detect.evaluation import protocol_folds
 
     usable, skipped = [], []
     for protocol in protocols:
         try:
             protocol_folds(frame, protocol, y=y, groups=groups)
         except ValueError as error:
-            skipped.append({"detector": "*", "feature_set": "*", "protocol": protocol, "fold": "*", "reason": str(error)})
+            skipped.append(
+                {"detector": "*", "feature_set": "*", "protocol": protocol, "fold": "*", "reason": str(error)}
+            )
         else:
             usable.append(protocol)
     return usable, skipped
@@ -297,9 +297,6 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
     on those only (on every set, choosing its feature on the training rows, when no set has
     it)."""
     import pandas as pd
-
-    from gearcm.detect.evaluation import DetectorSpec, EvaluationParams, EvaluationResult, evaluate
-    from gearcm.detect.features import resolve_feature_set
 
     if frame is None:
         frame, _ = read_table(features_path)
@@ -325,7 +322,12 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
         feature = section.threshold_feature
         with_feature = [fs for fs, cols in sets_columns.items() if feature and feature in cols]
         if with_feature:
-            runs.append(([DetectorSpec.of("threshold", label="threshold", **detector_params("threshold", section))], with_feature))
+            runs.append(
+                (
+                    [DetectorSpec.of("threshold", label="threshold", **detector_params("threshold", section))],
+                    with_feature,
+                )
+            )
         else:
             spec = DetectorSpec.of("threshold", label="threshold", false_alarm_rate=float(section.false_alarm_rate))
             runs.append(([spec], list(section.feature_sets)))
@@ -338,7 +340,9 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
         raise DataError(f"{features_path}: cannot evaluate this table: {error}") from None
     metrics = pd.concat([r.metrics for r in results], ignore_index=True)
     scores = pd.concat([r.scores for r in results], ignore_index=True)
-    failures = pd.concat([r.failures for r in results] + [pd.DataFrame(skipped, columns=results[0].failures.columns)], ignore_index=True)
+    failures = pd.concat(
+        [r.failures for r in results] + [pd.DataFrame(skipped, columns=results[0].failures.columns)], ignore_index=True
+    )
     per_scenario = pd.concat([r.per_scenario for r in results], ignore_index=True)
     return EvaluationResult(
         metrics=metrics,

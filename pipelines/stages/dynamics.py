@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from gearcm.features.dynamics import (
     start_up_statistics,
     waterfall,
 )
+from gearcm.pipelines.common import atomic_output, atomic_write_json, json_safe
+from gearcm.pipelines.config import Config, load_config, parse_config
+from gearcm.pipelines.errors import ConfigError
 from gearcm.simulate.impact import (
     EVENT_NAMES,
     ImpactResponse,
@@ -38,17 +41,14 @@ from gearcm.simulate.impact import (
 from gearcm.simulate.impact_core import EV_IMPACT
 from gearcm.simulate.params import TimeGrid
 
-from gearcm.pipelines.config import Config, load_config, parse_config
-from gearcm.pipelines.errors import ConfigError
-from gearcm.pipelines.common import atomic_output, atomic_write_json
-
 SUMMARY = "dynamics.json"
 Progress = Callable[[int, int, str], None]
 
 
 def _grid(train: ImpactTrain, dyn) -> tuple[float, int]:
-    return impact_grid(train, min_samples_per_mesh=dyn.min_samples_per_mesh,
-                       steps_per_natural_period=dyn.steps_per_natural_period)
+    return impact_grid(
+        train, min_samples_per_mesh=dyn.min_samples_per_mesh, steps_per_natural_period=dyn.steps_per_natural_period
+    )
 
 
 def _scales(train: ImpactTrain) -> np.ndarray:
@@ -61,21 +61,36 @@ def _speed_study(train: ImpactTrain, dyn) -> dict:
     step, n = _grid(train, dyn)
     total = dyn.transient_mesh_periods + dyn.kept_mesh_periods
     # Whole run at one sample per mesh period: Poincaré set and the complete event log.
-    strobe = simulate_impact_train(train, TimeGrid(step=step, n_samples=total * n), store_start=n, store_stride=n,
-                                   event_capacity=max(100_000, 20 * total))
-    points = strobe.states[dyn.transient_mesh_periods:, 2:4]
+    strobe = simulate_impact_train(
+        train,
+        TimeGrid(step=step, n_samples=total * n),
+        store_start=n,
+        store_stride=n,
+        event_capacity=max(100_000, 20 * total),
+    )
+    points = strobe.states[dyn.transient_mesh_periods :, 2:4]
     startup_n = min(dyn.startup_mesh_periods, total) * n
     startup = simulate_impact_train(train, TimeGrid(step=step, n_samples=startup_n), event_capacity=200_000)
-    steady = simulate_impact_train(train, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n),
-                                   continue_from=strobe, event_capacity=10)
+    steady = simulate_impact_train(
+        train, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n), continue_from=strobe, event_capacity=10
+    )
     hold = 0.25 * dyn.kept_mesh_periods * train.mesh_period
     stats = start_up_statistics(strobe.event_times, strobe.event_kinds, strobe.times[-1], hold)
     freqs, amps = amplitude_spectrum(steady.z, 1.0 / step)
-    steady_impacts = int(np.sum((strobe.event_kinds == EV_IMPACT)
-                                & (strobe.event_times > dyn.transient_mesh_periods * train.mesh_period)))
+    steady_impacts = int(
+        np.sum(
+            (strobe.event_kinds == EV_IMPACT) & (strobe.event_times > dyn.transient_mesh_periods * train.mesh_period)
+        )
+    )
     return {
-        "train": train, "points": points, "startup": startup,
-        "steady": steady, "stats": stats, "freqs": freqs, "amps": amps, "steady_impacts": steady_impacts,
+        "train": train,
+        "points": points,
+        "startup": startup,
+        "steady": steady,
+        "stats": stats,
+        "freqs": freqs,
+        "amps": amps,
+        "steady_impacts": steady_impacts,
         "penetration_max": float(np.max(startup.z) - train.half_backlash),
     }
 
@@ -83,8 +98,14 @@ def _speed_study(train: ImpactTrain, dyn) -> dict:
 def _regime_row(study: dict, exponent: float, dyn) -> dict:
     train = study["train"]
     per_period = exponent * train.mesh_period
-    regime = classify_regime(study["points"], _scales(train), per_period, max_period=dyn.max_period,
-                             tolerance=dyn.period_tolerance, chaos_threshold=dyn.chaos_threshold)
+    regime = classify_regime(
+        study["points"],
+        _scales(train),
+        per_period,
+        max_period=dyn.max_period,
+        tolerance=dyn.period_tolerance,
+        chaos_threshold=dyn.chaos_threshold,
+    )
     mods = modulation_frequencies(study["freqs"], study["amps"], train.mesh_frequency)
     s = study["stats"]
     return {
@@ -132,7 +153,7 @@ def _plot_speed_figures(out: Path, studies: list[dict], rows: list[dict]) -> lis
         "spectra.png": "spectrum of z",
     }
     figs = {name: plt.subplots(k, 1, figsize=(9, 2.2 * k), squeeze=False) for name in panels}
-    for i, (study, row) in enumerate(zip(studies, rows)):
+    for i, (study, row) in enumerate(zip(studies, rows, strict=True)):
         train = study["train"]
         b = train.half_backlash
         title = f"{train.shaft_speed_rpm:.0f} r/min: {row['regime']}"
@@ -220,10 +241,15 @@ def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int
         r = simulate_impact_train(t, TimeGrid(step=step, n_samples=mesh_periods * n), event_capacity=200_000)
         s = start_up_statistics(r.event_times, r.event_kinds, r.times[-1], hold)
         first = r if first is None else first
-        runs.append({"phase_rad": float(phase), "max_penetration_m": float(np.max(r.z) - t.half_backlash),
-                     "time_to_stable_meshing_s": s.time_to_stable,
-                     "impacts_before_stable_meshing": s.impacts_before_stable,
-                     "impacts_before_first_mesh": s.impacts_before_first_mesh})
+        runs.append(
+            {
+                "phase_rad": float(phase),
+                "max_penetration_m": float(np.max(r.z) - t.half_backlash),
+                "time_to_stable_meshing_s": s.time_to_stable,
+                "impacts_before_stable_meshing": s.impacts_before_stable,
+                "impacts_before_first_mesh": s.impacts_before_first_mesh,
+            }
+        )
     stable = [x for x in runs if x["time_to_stable_meshing_s"] is not None]
     times = np.array([x["time_to_stable_meshing_s"] for x in stable])
     return {
@@ -232,7 +258,8 @@ def start_up_over_phases(train: ImpactTrain, dyn, mesh_periods: int, phases: int
         "time_to_stable_meshing_sd_s": float(times.std()) if stable else None,
         "stable_phases": len(stable),
         "impacts_before_stable_meshing": float(np.mean([x["impacts_before_stable_meshing"] for x in stable]))
-        if stable else None,
+        if stable
+        else None,
         "impacts_before_first_mesh": float(np.mean([x["impacts_before_first_mesh"] for x in runs])),
         "phases": runs,
     }, first
@@ -243,11 +270,17 @@ def _load_study(cfg: Config, dyn, out: Path) -> tuple[dict, list[str]]:
 
     study = dyn.load_study
     periods = min(dyn.startup_mesh_periods * 4, dyn.transient_mesh_periods + dyn.kept_mesh_periods)
-    result: dict = {"speed_rpm": study.speed_rpm, "mesh_phases": study.mesh_phases, "drive_torque": [],
-                    "drive_fluctuation": []}
+    result: dict = {
+        "speed_rpm": study.speed_rpm,
+        "mesh_phases": study.mesh_phases,
+        "drive_torque": [],
+        "drive_fluctuation": [],
+    }
     fig, axes = plt.subplots(2, 1, figsize=(9, 6))
-    for key, values, ax in (("drive_torque", study.drive_torques, axes[0]),
-                            ("drive_fluctuation", study.drive_fluctuations, axes[1])):
+    for key, values, ax in (
+        ("drive_torque", study.drive_torques, axes[0]),
+        ("drive_fluctuation", study.drive_fluctuations, axes[1]),
+    ):
         for value in values:
             overrides = {"load_fluctuation": study.load_fluctuation}
             if key == "drive_torque":
@@ -284,8 +317,10 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
     else:
         cfg = load_config(config)[0]
     if cfg.simulate.model != "impact":
-        raise ConfigError(f"simulate.model: gearcm dynamics studies the impact model; this config has "
-                          f"model = {cfg.simulate.model!r} (see configs/impact-paper.toml)")
+        raise ConfigError(
+            f"simulate.model: gearcm dynamics studies the impact model; this config has "
+            f"model = {cfg.simulate.model!r} (see configs/impact-paper.toml)"
+        )
     dyn = cfg.dynamics
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -302,12 +337,17 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
 
     speeds = np.asarray(dyn.speeds_rpm, dtype=np.float64)
     exponents, renorms = lyapunov_sweep(
-        base, speeds, transient_periods=dyn.transient_mesh_periods, periods=dyn.lyapunov_mesh_periods,
-        separation=dyn.lyapunov_separation, min_samples_per_mesh=dyn.min_samples_per_mesh,
-        steps_per_natural_period=dyn.steps_per_natural_period)
+        base,
+        speeds,
+        transient_periods=dyn.transient_mesh_periods,
+        periods=dyn.lyapunov_mesh_periods,
+        separation=dyn.lyapunov_separation,
+        min_samples_per_mesh=dyn.min_samples_per_mesh,
+        steps_per_natural_period=dyn.steps_per_natural_period,
+    )
     tick("lyapunov")
     studies, rows = [], []
-    for rpm, lam, nr in zip(speeds, exponents, renorms):
+    for rpm, lam, nr in zip(speeds, exponents, renorms, strict=True):
         study = _speed_study(base.with_speed(rpm), dyn)
         row = _regime_row(study, float(lam), dyn)
         row["lyapunov_renormalisations"] = int(nr)
@@ -318,15 +358,26 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
 
     sweep = np.linspace(dyn.sweep_min_rpm, dyn.sweep_max_rpm, dyn.sweep_count)
     points, modes, impacts = poincare_sweep(
-        base, sweep, transient_periods=dyn.transient_mesh_periods, kept_periods=dyn.kept_mesh_periods,
-        min_samples_per_mesh=dyn.min_samples_per_mesh, steps_per_natural_period=dyn.steps_per_natural_period)
+        base,
+        sweep,
+        transient_periods=dyn.transient_mesh_periods,
+        kept_periods=dyn.kept_mesh_periods,
+        min_samples_per_mesh=dyn.min_samples_per_mesh,
+        steps_per_natural_period=dyn.steps_per_natural_period,
+    )
     sweep_rows = []
     scales = _scales(base)  # backlash and mesh-mode frequency: the same at every speed
-    for rpm, pts, md, imp in zip(sweep, points, modes, impacts):
+    for rpm, pts, md, imp in zip(sweep, points, modes, impacts, strict=True):
         period = poincare_period(pts, scales, max_period=dyn.max_period, tolerance=dyn.period_tolerance)
-        sweep_rows.append({"speed_rpm": float(rpm), "period": period,
-                           "label": f"period-{period}" if period else "aperiodic",
-                           "free_fraction": float(np.mean(md == 0)), "impacts": int(imp)})
+        sweep_rows.append(
+            {
+                "speed_rpm": float(rpm),
+                "period": period,
+                "label": f"period-{period}" if period else "aperiodic",
+                "free_fraction": float(np.mean(md == 0)),
+                "impacts": int(imp),
+            }
+        )
     tick("sweep")
 
     wf_speeds = np.linspace(dyn.sweep_min_rpm, dyn.sweep_max_rpm, dyn.waterfall_count)
@@ -337,16 +388,22 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         t = base.with_speed(rpm)
         step, n = _grid(t, dyn)
         lead_periods = max(1, dyn.transient_mesh_periods)
-        lead = simulate_impact_train(t, TimeGrid(step=step, n_samples=lead_periods * n),
-                                     store_start=n * lead_periods, event_capacity=10)
-        window = simulate_impact_train(t, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n),
-                                       continue_from=lead, event_capacity=10)
+        lead = simulate_impact_train(
+            t, TimeGrid(step=step, n_samples=lead_periods * n), store_start=n * lead_periods, event_capacity=10
+        )
+        window = simulate_impact_train(
+            t, TimeGrid(step=step, n_samples=dyn.spectrum_mesh_periods * n), continue_from=lead, event_capacity=10
+        )
         f, a = amplitude_spectrum(window.z, 1.0 / step)
         spectra_f.append(f)
         spectra_a.append(a)
-        wf_rows.append({"speed_rpm": float(rpm),
-                        "modulation_peaks": int(modulation_frequencies(f, a, t.mesh_frequency).size),
-                        "impacts_in_window": window.n_impacts})
+        wf_rows.append(
+            {
+                "speed_rpm": float(rpm),
+                "modulation_peaks": int(modulation_frequencies(f, a, t.mesh_frequency).size),
+                "impacts_in_window": window.n_impacts,
+            }
+        )
     wf = waterfall(spectra_f, spectra_a, wf_grid)
     figures += _plot_sweep_figures(out, base, sweep, points, wf_speeds, wf_grid, wf)
     tick("waterfall")
@@ -371,7 +428,6 @@ def run_dynamics(config: str | Path | Config | dict, out_dir: str | Path, progre
         "event_names": {str(k): v for k, v in EVENT_NAMES.items()},
         "elapsed_s": time.perf_counter() - started,
     }
-    from gearcm.pipelines.common import json_safe  # the report module pulls in pandas; only needed here
 
     summary = json_safe(summary)
     atomic_write_json(out / SUMMARY, summary)

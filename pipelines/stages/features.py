@@ -9,25 +9,22 @@ config's hash and the package version.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from gearcm import __version__
+from gearcm.detect.features import feature_columns
+from gearcm.features.methods import WindowFeatures, WindowSizeError
+from gearcm.pipelines.common import atomic_output, section_hash
 from gearcm.pipelines.config import FeaturesSection
-from gearcm.pipelines.common import section_hash
+from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError, DatasetFileError
 from gearcm.pipelines.executors import ExecutorSpec, TaskPool
-from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError
-from gearcm.pipelines.errors import DatasetFileError
-from gearcm.pipelines.common import atomic_output
 from gearcm.pipelines.formats.manifest import RecordingInput, dataset_inputs, read_manifest
 from gearcm.pipelines.formats.mcap import read_recording
 from gearcm.pipelines.formats.tables import COMPONENTS_DIR, FEATURES_FILE, write_features_table
-from gearcm.detect.features import feature_columns
-from gearcm.features.methods import WindowFeatures, WindowSizeError
-
 
 
 def _float(mapping: dict, key: str) -> float | None:
@@ -223,8 +220,9 @@ def extract_features(
     total = len(manifest["recordings"])
     rows = [row for batch in batches if not isinstance(batch, str) for row in batch]
     if not rows:
-        raise BatchFailures(dataset, [(None, f) for f in failures], total, "no features table written",
-                            action="could not be analysed")
+        raise BatchFailures(
+            dataset, [(None, f) for f in failures], total, "no features table written", action="could not be analysed"
+        )
     frame = _table(rows)
     features_config = section.model_dump(mode="json")
     provenance = {
@@ -237,7 +235,11 @@ def extract_features(
     }
     target = write_features_table(frame, provenance, out / FEATURES_FILE)
     if failures:
-        raise BatchFailures(dataset, [(None, f) for f in failures], total,
-                            f"the table of the other {total - len(failures)} was written to {target}",
-                            action="could not be analysed")
+        raise BatchFailures(
+            dataset,
+            [(None, f) for f in failures],
+            total,
+            f"the table of the other {total - len(failures)} was written to {target}",
+            action="could not be analysed",
+        )
     return target

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -62,7 +62,9 @@ def _import_hash(index_sha256: str, options: ImportOptions) -> str:
     return section_hash({"format": IMPORT_FORMAT, "index_sha256": index_sha256, "options": asdict(options)})
 
 
-def recording_metadata(row: IndexRow, signal: SourceSignal, options: ImportOptions, digest: str) -> dict[str, dict[str, str]]:
+def recording_metadata(
+    row: IndexRow, signal: SourceSignal, options: ImportOptions, digest: str
+) -> dict[str, dict[str, str]]:
     """The MCAP metadata records of one imported recording (the keys the features stage reads).
 
     Parameters
@@ -100,11 +102,18 @@ def recording_metadata(row: IndexRow, signal: SourceSignal, options: ImportOptio
             "units": options.units,
             "scale": repr(options.scale),
         },
-        "gearcm.provenance": {"package": "gearcm", "version": __version__, "config_hash": digest, "numpy": np.__version__},
+        "gearcm.provenance": {
+            "package": "gearcm",
+            "version": __version__,
+            "config_hash": digest,
+            "numpy": np.__version__,
+        },
     }
 
 
-def _import_row(row: IndexRow, options: ImportOptions, out: Path, digest: str, index_attachment: tuple[str, bytes]) -> dict:
+def _import_row(
+    row: IndexRow, options: ImportOptions, out: Path, digest: str, index_attachment: tuple[str, bytes]
+) -> dict:
     """Read, convert and write one recording; returns its manifest entry."""
     target = out / f"{row.recording_id}.mcap"
     if target.exists() and row.source.exists() and target.resolve() == row.source.resolve():

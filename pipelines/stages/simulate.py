@@ -11,12 +11,20 @@ from __future__ import annotations
 import itertools
 import json
 import zlib
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
+from gearcm import __version__
+from gearcm.pipelines.common import atomic_write_json
+from gearcm.pipelines.config import Config, SimulateSection, config_hash, resolved
+from gearcm.pipelines.errors import ConfigError, DataError, TorqueFileError
+from gearcm.pipelines.executors import ExecutorSpec, TaskPool
+from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
+from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
+from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv
 from gearcm.simulate import (
     GearPairPhysical,
     SensorRecord,
@@ -27,17 +35,7 @@ from gearcm.simulate import (
     sensor_record,
     wind_force,
 )
-
 from gearcm.simulate.impact import ImpactTrain, impact_sensor_record
-
-from gearcm import __version__
-from gearcm.pipelines.config import Config, SimulateSection, config_hash, resolved
-from gearcm.pipelines.executors import ExecutorSpec, TaskPool
-from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
-from gearcm.pipelines.common import atomic_write_json
-from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
-
 
 # Independent random streams of a run (numpy SeedSequence spawn keys).
 _WIND_STREAM = 1
@@ -151,8 +149,6 @@ def torque_series(sim: SimulateSection, seed: int) -> tuple[np.ndarray, np.ndarr
 
         series = turbulent_hss_torque(w.mean_speed, w.turbulence_class, w.duration, w.time_step, seed)
         return series.time, series.hss_torque
-    from gearcm.pipelines.errors import TorqueFileError
-    from gearcm.pipelines.formats.torque import read_openfast_out, read_torque_csv
 
     try:
         if w.source == "openfast":
@@ -245,8 +241,9 @@ def simulate_recording(config: Config, recording_id: str | None = None) -> tuple
     elif recording_id in ids:
         job = planned[ids.index(recording_id)]
     else:
-        raise ConfigError(f"recording_id: {recording_id!r} is not in the plan; expected one of {ids[:4]}, ...",
-                          field="recording_id")
+        raise ConfigError(
+            f"recording_id: {recording_id!r} is not in the plan; expected one of {ids[:4]}, ...", field="recording_id"
+        )
     torque = torque_series(config.simulate, job.wind_seed) if job.wind == "turbulent" else None
     return job, simulate_job(job, config.simulate, torque)[0]
 
@@ -294,12 +291,14 @@ def _parameter_records(physical: GearPairPhysical | ImpactTrain) -> dict[str, di
         return {
             "gearcm.parameters.physical": _strings({**asdict(physical), "teeth_driving": physical.teeth_gear1}),
             "gearcm.parameters.dimensionless": _strings(physical.groups()),
-            "gearcm.parameters.derived": _strings({
-                "line_of_action_masses_kg": list(physical.masses),
-                "natural_frequencies_hz": [float(f) for f in frequencies],
-                "shaft_frequency_hz": physical.shaft_frequency,
-                "mesh_frequency_hz": physical.mesh_frequency,
-            }),
+            "gearcm.parameters.derived": _strings(
+                {
+                    "line_of_action_masses_kg": list(physical.masses),
+                    "natural_frequencies_hz": [float(f) for f in frequencies],
+                    "shaft_frequency_hz": physical.shaft_frequency,
+                    "mesh_frequency_hz": physical.mesh_frequency,
+                }
+            ),
         }
     derived = {
         "equivalent_mass": physical.equivalent_mass,
@@ -338,9 +337,7 @@ def recording_metadata(job: RecordingJob, sim: SimulateSection, facts: dict, dig
     }
 
 
-def _simulate_and_write(
-    job: RecordingJob, torque, config: Config, raw_config: bytes, out: str, digest: str
-) -> dict:
+def _simulate_and_write(job: RecordingJob, torque, config: Config, raw_config: bytes, out: str, digest: str) -> dict:
     sim = config.simulate
     record, facts = simulate_job(job, sim, torque)
     signals = {

@@ -146,7 +146,9 @@ def read_source(path: Path, options: ImportOptions, sample_rate: float | None) -
     elif fmt == "mat":
         signal = read_mat_signal(path, variable=options.variable, channel=options.channel, sample_rate=sample_rate)
     else:
-        signal = read_mcap_signal(path, topic=options.topic, axis=options.axis, element=options.element, sample_rate=sample_rate)
+        signal = read_mcap_signal(
+            path, topic=options.topic, axis=options.axis, element=options.element, sample_rate=sample_rate
+        )
     what = "the signal"
     check_samples(path, signal.samples, what)
     scaled = check_samples(path, signal.samples * options.factor, f"{what} after --scale/--units")

@@ -48,7 +48,9 @@ def _numbers(path: Path, cells: np.ndarray, column: str) -> np.ndarray:
         if bad.size == 0:
             return values
         row = int(bad[0]) + 1
-        raise DataError(f"{path}: data row {row}: non-finite value {cells[row - 1]!r} in column {column!r}; expected a finite number")
+        raise DataError(
+            f"{path}: data row {row}: non-finite value {cells[row - 1]!r} in column {column!r}; expected a finite number"
+        )
     for row, cell in enumerate(cells, 1):
         try:
             float(cell)
@@ -98,8 +100,15 @@ def read_csv_signal(
     wanted = [value_name] + ([time_name] if time_name and time_name != value_name else [])
     try:
         frame = pd.read_csv(
-            path, sep=delimiter, comment="#", dtype=str, keep_default_na=False, na_filter=False,
-            usecols=lambda name: name.strip() in wanted, encoding="utf-8-sig", skipinitialspace=True,
+            path,
+            sep=delimiter,
+            comment="#",
+            dtype=str,
+            keep_default_na=False,
+            na_filter=False,
+            usecols=lambda name: name.strip() in wanted,
+            encoding="utf-8-sig",
+            skipinitialspace=True,
         )
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as error:
         raise DataError(f"{path}: not a readable CSV file ({error})") from None

@@ -90,7 +90,8 @@ def read_index(index_csv: str | Path) -> tuple[list[tuple[int, dict[str, str]]],
     header_index, header, delimiter = found
     header_line = header_index + 1
     lines = [
-        (n, line) for n, line in enumerate(text_lines[header_index:], header_line)
+        (n, line)
+        for n, line in enumerate(text_lines[header_index:], header_line)
         if line.strip() and not line.lstrip().startswith("#")
     ]
     names = [n.strip().lower() for n in next(csv.reader([header], delimiter=delimiter))]
@@ -110,7 +111,7 @@ def read_index(index_csv: str | Path) -> tuple[list[tuple[int, dict[str, str]]],
         if len(cells) > len(names):
             raise ConfigError(f"{path}, line {number}: {len(cells)} cells but the header has {len(names)} columns")
         cells += [""] * (len(names) - len(cells))
-        rows.append((number, {n: c.strip() for n, c in zip(names, cells)}))
+        rows.append((number, {n: c.strip() for n, c in zip(names, cells, strict=True)}))
     if not rows:
         raise ConfigError(f"{path}: the index CSV lists no recordings")
     return rows, raw

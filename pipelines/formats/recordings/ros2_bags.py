@@ -62,7 +62,9 @@ def _ros2_decoders() -> list | None:
 def _decoded_messages(path: Path, reader, topic: str):
     """(log_time ns, decoded ROS 2 message) of ``topic``, in log-time order."""
     with _wrap_errors(path, "decoding ROS 2 messages"):
-        return [(message.log_time, decoded) for _s, _c, message, decoded in reader.iter_decoded_messages(topics=[topic])]
+        return [
+            (message.log_time, decoded) for _s, _c, message, decoded in reader.iter_decoded_messages(topics=[topic])
+        ]
 
 
 def _topic_types(path: Path, reader) -> dict[str, str]:
@@ -72,24 +74,38 @@ def _topic_types(path: Path, reader) -> dict[str, str]:
     if summary is None:
         raise DataError(f"{path}: MCAP file without a summary section (unfinished recording; try `mcap recover`)")
     return {
-        ch.topic: _canonical_type(summary.schemas[ch.schema_id].name) if ch.schema_id in summary.schemas else "(no schema)"
+        ch.topic: _canonical_type(summary.schemas[ch.schema_id].name)
+        if ch.schema_id in summary.schemas
+        else "(no schema)"
         for ch in summary.channels.values()
     }
 
 
-def _imu_signal(path: Path, topic: str, messages: list, axis: str | None, element: int | None, sample_rate: float | None) -> SourceSignal:
+def _imu_signal(
+    path: Path, topic: str, messages: list, axis: str | None, element: int | None, sample_rate: float | None
+) -> SourceSignal:
     if axis is None:
-        raise ConfigError(f"{path}: topic {topic!r} is {IMU_SCHEMA}; choose its linear_acceleration axis with --axis x, y or z")
+        raise ConfigError(
+            f"{path}: topic {topic!r} is {IMU_SCHEMA}; choose its linear_acceleration axis with --axis x, y or z"
+        )
     values = np.array([getattr(m.linear_acceleration, axis) for _t, m in messages], dtype=np.float64)
     facts = {"topic": topic, "message_type": IMU_SCHEMA, "axis": axis}
     if sample_rate is not None:
         return SourceSignal(values, float(sample_rate), {**facts, "sample_rate_source": "given"})
-    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _t, m in messages], dtype=np.int64)
-    rate = rate_from_times((stamps - stamps[0]) * 1e-9 if stamps.size else stamps, f"{path}: topic {topic!r} header stamps")
-    return SourceSignal(values, rate, {**facts, "sample_rate_source": "header stamps", "first_stamp_ns": str(int(stamps[0]))})
+    stamps = np.array(
+        [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _t, m in messages], dtype=np.int64
+    )
+    rate = rate_from_times(
+        (stamps - stamps[0]) * 1e-9 if stamps.size else stamps, f"{path}: topic {topic!r} header stamps"
+    )
+    return SourceSignal(
+        values, rate, {**facts, "sample_rate_source": "header stamps", "first_stamp_ns": str(int(stamps[0]))}
+    )
 
 
-def _array_signal(path: Path, topic: str, messages: list, axis: str | None, element: int | None, sample_rate: float | None) -> SourceSignal:
+def _array_signal(
+    path: Path, topic: str, messages: list, axis: str | None, element: int | None, sample_rate: float | None
+) -> SourceSignal:
     facts = {"topic": topic, "message_type": ARRAY_SCHEMA}
     if element is None:
         if sample_rate is None:
@@ -104,13 +120,17 @@ def _array_signal(path: Path, topic: str, messages: list, axis: str | None, elem
     short = [i for i, (_t, m) in enumerate(messages) if len(m.data) <= element]
     if short:
         i = short[0]
-        raise DataError(f"{path}: topic {topic!r}: message {i} has {len(messages[i][1].data)} data elements; --index {element} is out of range")
+        raise DataError(
+            f"{path}: topic {topic!r}: message {i} has {len(messages[i][1].data)} data elements; --index {element} is out of range"
+        )
     values = np.array([m.data[element] for _t, m in messages], dtype=np.float64)
     facts.update(element=str(element))
     if sample_rate is not None:
         return SourceSignal(values, float(sample_rate), {**facts, "sample_rate_source": "given"})
     log_times = np.array([t for t, _m in messages], dtype=np.int64)
-    rate = rate_from_times((log_times - log_times[0]) * 1e-9 if log_times.size else log_times, f"{path}: topic {topic!r} log times")
+    rate = rate_from_times(
+        (log_times - log_times[0]) * 1e-9 if log_times.size else log_times, f"{path}: topic {topic!r} log times"
+    )
     return SourceSignal(values, rate, {**facts, "sample_rate_source": "log times"})
 
 
