@@ -11,14 +11,11 @@ repos:
         language: system
         types_or: [python, pyi]
         require_serial: true
-      # simulate/, features/, detect/ and gearcm/ are formatted; pipelines/, bench/ and tests/
-      # are not yet (pyproject.toml [tool.ruff]), so the formatter runs on the first four only.
       - id: ruff-format
         name: ruff format
         entry: .venv/bin/ruff format --force-exclude
         language: system
         types_or: [python, pyi]
-        files: ^(simulate|features|detect|gearcm)/
         require_serial: true
       # mypy runs when a file of simulate/, features/ or detect/ changes, and checks the
       # packages [tool.mypy] lists (pass_filenames: false), like `make lint`.

@@ -4,8 +4,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check -q
 # pytest-xdist: one worker per core. --dist loadgroup hands out single tests, but keeps the
-# tests marked xdist_group(name) together on one worker, in file order (tests/test_build.py).
-PYTEST := $(PY) -m pytest -q -n auto --dist loadgroup
+# tests marked xdist_group(name) together on one worker, in file order (tests/test_build.py);
+# --no-loadscope-reorder keeps the collection order, where tests/conftest.py puts the two
+# long resume tests first, one per worker.
+PYTEST := $(PY) -m pytest -q -n auto --dist loadgroup --no-loadscope-reorder
 
 .PHONY: demo test test-fast lint bench clean
 
@@ -29,10 +31,10 @@ test: $(VENV)/.dev
 test-fast: $(VENV)/.dev
 	$(PYTEST) -m "not slow"
 
-# ruff on everything, the formatter's check on the formatted packages, mypy as [tool.mypy] says
+# ruff's lint and format checks on the whole tree, and mypy as [tool.mypy] says
 lint: $(VENV)/.dev
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check simulate features detect gearcm
+	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
 bench: $(VENV)/.dev

@@ -95,7 +95,9 @@ def child_ours(args) -> dict:
         signal_rms=float(np.sqrt(np.mean(s**2))),
     )
     if args.dump:
-        np.save(args.dump, np.concatenate([np.concatenate([n.eigenvalues[n.slow] for n in lv.nodes]) for lv in res.levels]))
+        np.save(
+            args.dump, np.concatenate([np.concatenate([n.eigenvalues[n.slow] for n in lv.nodes]) for lv in res.levels])
+        )
     return out
 
 
@@ -122,10 +124,19 @@ def child_pydmd(args) -> dict:
             rank = 0 if args.rank is None else args.rank
             mr = MrDMD(DMD(svd_rank=rank, exact=True), max_level=args.levels - 1, max_cycles=1).fit(X)
         wall = time.perf_counter() - t0
-        out = dict(wall_s=wall, peak_rss_mb=_rss_mb(), baseline_rss_mb=base,
-                   modes_per_level=[int(sum(mr.dmd_tree[lv, b].eigs.size for b in range(2**lv))) for lv in range(args.levels)])
+        out = dict(
+            wall_s=wall,
+            peak_rss_mb=_rss_mb(),
+            baseline_rss_mb=base,
+            modes_per_level=[int(sum(mr.dmd_tree[lv, b].eigs.size for b in range(2**lv))) for lv in range(args.levels)],
+        )
         if args.dump:
-            np.save(args.dump, np.concatenate([np.asarray(mr.dmd_tree[lv, b].eigs) for lv in range(args.levels) for b in range(2**lv)]))
+            np.save(
+                args.dump,
+                np.concatenate(
+                    [np.asarray(mr.dmd_tree[lv, b].eigs) for lv in range(args.levels) for b in range(2**lv)]
+                ),
+            )
         return out
     except MemoryError as exc:
         import traceback
@@ -138,10 +149,35 @@ def child_pydmd(args) -> dict:
 # ----------------------------------------------------------------------------- parent
 
 
-def run_child(kind: str, *, m: int, d: int, levels: int = 8, nf: str = "4", rank=None, threads: int | None = None,
-              timeout: float = 600.0, mem_limit_gb: float = 0.0, dump: str = "") -> dict:
-    cmd = [sys.executable, __file__, "--child", kind, "--m", str(m), "--d", str(d), "--levels", str(levels),
-           "--nf", nf, "--mem-limit-gb", str(mem_limit_gb)]
+def run_child(
+    kind: str,
+    *,
+    m: int,
+    d: int,
+    levels: int = 8,
+    nf: str = "4",
+    rank=None,
+    threads: int | None = None,
+    timeout: float = 600.0,
+    mem_limit_gb: float = 0.0,
+    dump: str = "",
+) -> dict:
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        kind,
+        "--m",
+        str(m),
+        "--d",
+        str(d),
+        "--levels",
+        str(levels),
+        "--nf",
+        nf,
+        "--mem-limit-gb",
+        str(mem_limit_gb),
+    ]
     if rank is not None:
         cmd += ["--rank", str(rank)]
     if dump:
@@ -162,8 +198,11 @@ def run_child(kind: str, *, m: int, d: int, levels: int = 8, nf: str = "4", rank
 
 def fmt(r: dict) -> str:
     if "error" in r:
-        return f"FAILED: {r['error']}" + (f" at {r['stage']}" if "stage" in r else "") + (
-            f" ({r['detail']})" if r.get("detail") else "")
+        return (
+            f"FAILED: {r['error']}"
+            + (f" at {r['stage']}" if "stage" in r else "")
+            + (f" ({r['detail']})" if r.get("detail") else "")
+        )
     return f"{r['wall_s']:8.2f} s  peak RSS {r['peak_rss_mb']:7.0f} MB (after imports {r['baseline_rss_mb']:.0f} MB)"
 
 
@@ -208,9 +247,11 @@ def main(argv=None) -> int:
         ours5[th] = r
         print(f"    OpenBLAS {th} thread(s): {fmt(r)}")
         if "error" not in r:
-            print(f"      modes per level {r['modes_per_level']}, |components + residual - signal| = "
-                  f"{r['invariant_err']:.1e}, max |imag| = {r['max_imag']:.1e}, "
-                  f"residual rms {r['residual_rms']:.3f} of signal rms {r['signal_rms']:.3f}")
+            print(
+                f"      modes per level {r['modes_per_level']}, |components + residual - signal| = "
+                f"{r['invariant_err']:.1e}, max |imag| = {r['max_imag']:.1e}, "
+                f"residual rms {r['residual_rms']:.3f} of signal rms {r['signal_rms']:.3f}"
+            )
     if args.quick:
         return 0
 
@@ -227,18 +268,23 @@ def main(argv=None) -> int:
         if "error" not in peer:
             for name, r in (("defaults", mine), ("no sub-sampling", full)):
                 if "error" not in r:
-                    print(f"      ratio PyDMD / ours ({name}): time {peer['wall_s'] / r['wall_s']:.1f}x, "
-                          f"peak RSS {peer['peak_rss_mb'] / r['peak_rss_mb']:.1f}x")
+                    print(
+                        f"      ratio PyDMD / ours ({name}): time {peer['wall_s'] / r['wall_s']:.1f}x, "
+                        f"peak RSS {peer['peak_rss_mb'] / r['peak_rss_mb']:.1f}x"
+                    )
             break
 
     c = COINCIDE
-    print(f"\n[3] identical algorithms (ours nyquist_factor=None, rank={c['rank']}; PyDMD svd_rank={c['rank']}), "
-          f"m = {c['m']:,}, d = {c['d']}, {c['levels']} levels")
+    print(
+        f"\n[3] identical algorithms (ours nyquist_factor=None, rank={c['rank']}; PyDMD svd_rank={c['rank']}), "
+        f"m = {c['m']:,}, d = {c['d']}, {c['levels']} levels"
+    )
     tmp = Path(os.environ.get("TMPDIR", "/tmp"))
     fa, fb = tmp / "mrdmd_bench_ours.npy", tmp / "mrdmd_bench_pydmd.npy"
     mine = run_child("ours", m=c["m"], d=c["d"], levels=c["levels"], nf="none", rank=c["rank"], threads=1, dump=str(fa))
-    peer = run_child("pydmd", m=c["m"], d=c["d"], levels=c["levels"], rank=c["rank"], threads=1, dump=str(fb),
-                     timeout=PYDMD_TIMEOUT)
+    peer = run_child(
+        "pydmd", m=c["m"], d=c["d"], levels=c["levels"], rank=c["rank"], threads=1, dump=str(fb), timeout=PYDMD_TIMEOUT
+    )
     print(f"    ours:  {fmt(mine)}\n    PyDMD: {fmt(peer)}")
     if "error" not in mine and "error" not in peer:
         from scipy.optimize import linear_sum_assignment
@@ -250,8 +296,10 @@ def main(argv=None) -> int:
             print(f"    slow eigenvalues: {ea.size} in both, max matched |difference| {cost[i, j].max():.1e}")
         else:
             print(f"    slow eigenvalue counts differ: ours {ea.size}, PyDMD {eb.size}")
-        print(f"    ratio PyDMD / ours: time {peer['wall_s'] / mine['wall_s']:.1f}x, "
-              f"peak RSS {peer['peak_rss_mb'] / mine['peak_rss_mb']:.1f}x")
+        print(
+            f"    ratio PyDMD / ours: time {peer['wall_s'] / mine['wall_s']:.1f}x, "
+            f"peak RSS {peer['peak_rss_mb'] / mine['peak_rss_mb']:.1f}x"
+        )
     for f in (fa, fb):
         f.unlink(missing_ok=True)
 

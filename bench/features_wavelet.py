@@ -88,7 +88,9 @@ def main() -> None:
     pbest, pmed, plain = best_of(lambda: wavelet_components(x, params), args.repeats)
     print(f"peer: plain pywt.wavedec/waverec MRA: best {pbest:.4f} s  median {pmed:.4f} s")
     print(f"ratio embedded / plain (plan reused): {med / pmed:.1f} x")
-    print(f"sum of components - window: embedded {np.max(np.abs(emb.sum(0) - x)):.2e}, plain {np.max(np.abs(plain.sum(0) - x)):.2e}")
+    print(
+        f"sum of components - window: embedded {np.max(np.abs(emb.sum(0) - x)):.2e}, plain {np.max(np.abs(plain.sum(0) - x)):.2e}"
+    )
 
     rows = 64
     H = np.array(delay_embedding(x, D)[:rows])

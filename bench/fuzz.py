@@ -22,22 +22,28 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
+from hypothesis import HealthCheck, given, settings
+from hypothesis import seed as hypothesis_seed
+from hypothesis.errors import HypothesisWarning
 
-from hypothesis import HealthCheck, given, seed as hypothesis_seed, settings  # noqa: E402
-from hypothesis.errors import HypothesisWarning  # noqa: E402
-
-from tests.fuzz_inputs import TARGETS, Unexpected, importer_readers, target_strategy  # noqa: E402
+from tests.fuzz_inputs import TARGETS, Unexpected, importer_readers, target_strategy
 
 
-def fuzz(name: str, examples: int, workdir: Path, seed: int | None,
-         save: Path | None = None) -> tuple[Counter, dict[str, str]]:
+def fuzz(
+    name: str, examples: int, workdir: Path, seed: int | None, save: Path | None = None
+) -> tuple[Counter, dict[str, str]]:
     """Run one target; (outcome counts, first input repr per distinct failure)."""
     _, check = TARGETS[name]
     counts: Counter = Counter()
     failures: dict[str, str] = {}
 
-    @settings(max_examples=examples, deadline=None, database=None, derandomize=seed is None,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        database=None,
+        derandomize=seed is None,
+        suppress_health_check=list(HealthCheck),
+    )
     @given(target_strategy(name, workdir))
     def run(example):
         counts["tried"] += 1
@@ -50,7 +56,9 @@ def fuzz(name: str, examples: int, workdir: Path, seed: int | None,
                 save.mkdir(parents=True, exist_ok=True)
                 target = save / f"{name}-{len(failures)}"
                 if isinstance(example, (bytes, str)):
-                    target.write_bytes(example if isinstance(example, bytes) else example.encode("utf-8", "surrogatepass"))
+                    target.write_bytes(
+                        example if isinstance(example, bytes) else example.encode("utf-8", "surrogatepass")
+                    )
                 else:
                     target.write_text(repr(example))
             failures.setdefault(key, repr(example)[:400])
@@ -82,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
             started = time.perf_counter()
             counts, failures = fuzz(name, args.examples, workdir, args.seed, args.save)
             total.update(counts)
-            print(f"{name}: {counts['tried']} inputs, {counts['accepted']} accepted, {counts['refused']} refused, "
-                  f"{counts['unexpected']} unexpected ({len(failures)} distinct) in {time.perf_counter() - started:.1f} s")
+            print(
+                f"{name}: {counts['tried']} inputs, {counts['accepted']} accepted, {counts['refused']} refused, "
+                f"{counts['unexpected']} unexpected ({len(failures)} distinct) in {time.perf_counter() - started:.1f} s"
+            )
             for key, example in failures.items():
                 failed = True
                 print(f"  FAIL {key}\n       first input: {example}")

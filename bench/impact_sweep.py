@@ -51,7 +51,9 @@ def peer_run(train: ImpactTrain, periods: int, rtol: float = 1e-9) -> tuple[floa
         if mode == 0:
             p = 0.0
         elif abs(mode) == 1:
-            p = (train.mesh_stiffness_mean + train.mesh_stiffness_amplitude * math.cos(wm * t)) * (z - mode * b) + c * vz
+            p = (train.mesh_stiffness_mean + train.mesh_stiffness_amplitude * math.cos(wm * t)) * (
+                z - mode * b
+            ) + c * vz
         else:
             p = (m2 * s3 + m1 * s4) / (m1 + m2)
         a1, a2 = (s3 - p) / m1, (p - s4) / m2
@@ -66,14 +68,26 @@ def peer_run(train: ImpactTrain, periods: int, rtol: float = 1e-9) -> tuple[floa
             ev = [lambda t, y, m=mode: b - y[2], lambda t, y, m=mode: b + y[2]]
         elif abs(mode) == 1:
             s = mode
-            ev = [lambda t, y, s=s: (train.mesh_stiffness_mean + train.mesh_stiffness_amplitude * math.cos(wm * t))
-                  * (s * y[2] - b) + c * s * y[3]]
+            ev = [
+                lambda t, y, s=s: (
+                    (train.mesh_stiffness_mean + train.mesh_stiffness_amplitude * math.cos(wm * t)) * (s * y[2] - b)
+                    + c * s * y[3]
+                )
+            ]
         else:
             ev = [lambda t, y, te=stuck_end: te - t]
         for f in ev:
             f.terminal, f.direction = True, -1
-        sol = solve_ivp(lambda t, y, mode=mode: field(t, y, mode), (t, t_end), y, method="DOP853", events=ev, rtol=rtol,
-                        atol=rtol * 1e-6, max_step=train.mesh_period / 4)
+        sol = solve_ivp(
+            lambda t, y, mode=mode: field(t, y, mode),
+            (t, t_end),
+            y,
+            method="DOP853",
+            events=ev,
+            rtol=rtol,
+            atol=rtol * 1e-6,
+            max_step=train.mesh_period / 4,
+        )
         t, y = sol.t[-1], sol.y[:, -1].copy()
         if sol.status != 1:
             break
@@ -120,8 +134,10 @@ def main() -> None:
     points, modes, impacts = poincare_sweep(train, speeds, transient_periods=periods - kept, kept_periods=kept)
     ours = time.perf_counter() - started
     steps = sum(impact_grid(train.with_speed(s))[1] for s in speeds) * periods
-    print(f"gearcm sweep: {n_speeds} speeds x {periods} mesh periods = {steps:.3g} RK4 steps in {ours:.2f} s "
-          f"({ours / steps * 1e9 * (os.cpu_count() or 1):.0f} ns/step/core, {os.cpu_count()} cores)")
+    print(
+        f"gearcm sweep: {n_speeds} speeds x {periods} mesh periods = {steps:.3g} RK4 steps in {ours:.2f} s "
+        f"({ours / steps * 1e9 * (os.cpu_count() or 1):.0f} ns/step/core, {os.cpu_count()} cores)"
+    )
 
     # Peer on a few speeds, short runs; the sweep's cost per mesh period is extrapolated.
     # The peer lacks the re-meshing of a residual overlap after a damped separation, which
@@ -139,17 +155,22 @@ def main() -> None:
         r = simulate_impact_train(t, TimeGrid(step=step, n_samples=probe_periods * n), store_start=probe_periods * n)
         ours_time += (time.perf_counter() - t0) / probe_periods
         step_ref, n_ref = impact_grid(t, steps_per_natural_period=64)
-        ref = simulate_impact_train(t, TimeGrid(step=step_ref, n_samples=probe_periods * n_ref),
-                                    store_start=probe_periods * n_ref)
+        ref = simulate_impact_train(
+            t, TimeGrid(step=step_ref, n_samples=probe_periods * n_ref), store_start=probe_periods * n_ref
+        )
         b = t.half_backlash
         rows.append((rpm, abs(r.z[-1] - ref.z[-1]) / b, abs(z_peer - ref.z[-1]) / b, r.n_impacts, imp_peer))
     peer_sweep = peer_time / len(probe) * n_speeds * periods
-    print(f"peer solve_ivp(DOP853, rtol 1e-9, events): {peer_time / len(probe) * 1e3:.1f} ms per mesh period "
-          f"(one core) -> sweep extrapolated {peer_sweep:.0f} s on one core, {peer_sweep / (os.cpu_count() or 1):.0f} s "
-          f"ideally parallel")
+    print(
+        f"peer solve_ivp(DOP853, rtol 1e-9, events): {peer_time / len(probe) * 1e3:.1f} ms per mesh period "
+        f"(one core) -> sweep extrapolated {peer_sweep:.0f} s on one core, {peer_sweep / (os.cpu_count() or 1):.0f} s "
+        f"ideally parallel"
+    )
     print(f"gearcm single-speed serial: {ours_time / len(probe) * 1e3:.3f} ms per mesh period")
-    print(f"ratio (peer / gearcm), serial per mesh period: {peer_time / ours_time:.0f}x; "
-          f"sweep wall time: {peer_sweep / (os.cpu_count() or 1) / ours:.0f}x")
+    print(
+        f"ratio (peer / gearcm), serial per mesh period: {peer_time / ours_time:.0f}x; "
+        f"sweep wall time: {peer_sweep / (os.cpu_count() or 1) / ours:.0f}x"
+    )
     print(f"accuracy after {probe_periods} mesh periods, |z - z_ref| / b (ref: gearcm at 64 steps per natural period):")
     for rpm, e_ours, e_peer, i_ours, i_peer in rows:
         print(f"  {rpm:8.0f} r/min  gearcm {e_ours:.2e}  peer {e_peer:.2e}  impacts gearcm {i_ours} peer {i_peer}")

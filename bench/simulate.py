@@ -88,8 +88,14 @@ class Case:
 
     def integrate(self, substeps: int):
         return integrate_gear_pair(
-            self.grid.step, self.stiffness, self.force, self.damping_ratio, self.half_backlash,
-            int(substeps), self.x0, self.v0,
+            self.grid.step,
+            self.stiffness,
+            self.force,
+            self.damping_ratio,
+            self.half_backlash,
+            int(substeps),
+            self.x0,
+            self.v0,
         )
 
     def acceleration(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -107,8 +113,11 @@ def reference_cases() -> dict[str, Case]:
     first_call = None
     for job in plan_recordings(cfg):
         grid, decimation = sensor_grid(
-            job.physical, sim.revolutions, sample_rate=sim.sensor.sample_rate,
-            max_step=sim.max_step, substeps=sim.substeps,
+            job.physical,
+            sim.revolutions,
+            sample_rate=sim.sensor.sample_rate,
+            max_step=sim.max_step,
+            substeps=sim.substeps,
         )
         if decimation != 1:
             raise SystemExit("bench: the reference case is expected to record on the grid (decimation 1)")
@@ -211,9 +220,7 @@ def make_rhs(case: Case):
 def solve_peer(case: Case, rhs, method: str, rtol: float, atol: float):
     """solve_ivp over the whole record with output on the grid; returns (acceleration, nfev)."""
     times = case.grid.times
-    sol = solve_ivp(
-        rhs, (times[0], times[-1]), [case.x0, case.v0], method=method, t_eval=times, rtol=rtol, atol=atol
-    )
+    sol = solve_ivp(rhs, (times[0], times[-1]), [case.x0, case.v0], method=method, t_eval=times, rtol=rtol, atol=atol)
     if sol.status != 0 or sol.y.shape[1] != times.size:
         raise RuntimeError(f"solve_ivp {method} rtol={rtol:g}: {sol.message}")
     return case.acceleration(sol.y[0], sol.y[1]), int(sol.nfev)
@@ -263,6 +270,7 @@ def solve_segmented_dop853(case: Case, rtol: float, atol: float):
         dk, df = (k_list[k + 1] - k0) / step, (f_list[k + 1] - f0) / step
         s = 0.0
         while True:
+
             def rhs(s_, y, d=domain, k0=k0, f0=f0, dk=dk, df=df):
                 xx, vv = y.tolist()
                 fx = xx - b if d == 1 else (xx + b if d == -1 else 0.0)
@@ -338,7 +346,17 @@ def part_reference(cases: dict[str, Case], repeats: int) -> None:
     )
 
     table = Table(title="reference case, gearcm integrate_gear_pair (compiled)", title_justify="left")
-    for col in ("substeps", "signal", "integrator", "incl. forcing", "switches", "RMS kept accel", "converged", "|diff|", "same 5 d.p."):
+    for col in (
+        "substeps",
+        "signal",
+        "integrator",
+        "incl. forcing",
+        "switches",
+        "RMS kept accel",
+        "converged",
+        "|diff|",
+        "same 5 d.p.",
+    ):
         table.add_column(col, justify="right", no_wrap=True)
     substeps_list = sorted({1, int(h.meta["config_substeps"])})
     for substeps in substeps_list:
@@ -346,22 +364,39 @@ def part_reference(cases: dict[str, Case], repeats: int) -> None:
         for health in ("healthy", "cracked"):
             case = cases[health]
             case.integrate(substeps)  # warm
-            wall, (_, _, acc, switches) = best_of(lambda case=case, substeps=substeps: case.integrate(substeps), repeats)
+            wall, (_, _, acc, switches) = best_of(
+                lambda case=case, substeps=substeps: case.integrate(substeps), repeats
+            )
             groups, crack_ = case.meta["groups"], case.meta["crack"]
             grid = TimeGrid(case.grid.step, case.grid.n_samples, substeps)
-            wall_full, _ = best_of(lambda groups=groups, grid=grid, crack_=crack_: simulate_gear_pair(groups, grid, crack_, None),
-                                   max(3, repeats // 4))
+            wall_full, _ = best_of(
+                lambda groups=groups, grid=grid, crack_=crack_: simulate_gear_pair(groups, grid, crack_, None),
+                max(3, repeats // 4),
+            )
             total += wall
             value = rms(acc[case.keep])
             table.add_row(
-                str(substeps), health, fmt_s(wall), fmt_s(wall_full), str(switches), f"{value:.7f}",
-                f"{CONVERGED_RMS[health]:.5f}", f"{abs(value - CONVERGED_RMS[health]):.1e}",
+                str(substeps),
+                health,
+                fmt_s(wall),
+                fmt_s(wall_full),
+                str(switches),
+                f"{value:.7f}",
+                f"{CONVERGED_RMS[health]:.5f}",
+                f"{abs(value - CONVERGED_RMS[health]):.1e}",
                 "yes" if round(value, 5) == CONVERGED_RMS[health] else "NO",
             )
         verdict = "meets" if total < REFERENCE_TARGET_S else "MISSES"
         table.add_row(
-            str(substeps), "[bold]both[/]", f"[bold]{fmt_s(total)}[/]", "", "", "",
-            "", "", f"{verdict} < {REFERENCE_TARGET_S * 1e3:.0f} ms",
+            str(substeps),
+            "[bold]both[/]",
+            f"[bold]{fmt_s(total)}[/]",
+            "",
+            "",
+            "",
+            "",
+            "",
+            f"{verdict} < {REFERENCE_TARGET_S * 1e3:.0f} ms",
         )
     console.print(table)
     say(
@@ -403,7 +438,9 @@ def part_peer(cases: dict[str, Case], args) -> None:
     checks.add_row("gearcm substeps=16", fmt_s(gearcm_wall[16]), "", fmt_e(gearcm_dev[16]), f"{rows[-1].rms:.10f}")
     if args.quick:
         checks.add_row("solve_ivp DOP853 rtol=1e-12 atol=1e-14", "skipped (--quick)", "", "", "")
-        checks.add_row("DOP853 per grid interval + switch events, rtol=1e-13 atol=1e-15", "skipped (--quick)", "", "", "")
+        checks.add_row(
+            "DOP853 per grid interval + switch events, rtol=1e-13 atol=1e-15", "skipped (--quick)", "", "", ""
+        )
     else:
         rhs = make_rhs(case)
         say("   running solve_ivp DOP853 rtol=1e-12 atol=1e-14 over the whole record (minutes) ...")
@@ -413,10 +450,14 @@ def part_peer(cases: dict[str, Case], args) -> None:
             wall = time.perf_counter() - t0
             dev = float(np.max(np.abs(acc[keep] - a_ref)))
             check_dev["plain"] = dev
-            checks.add_row("solve_ivp DOP853 rtol=1e-12 atol=1e-14", fmt_s(wall), f"{nfev:,}", fmt_e(dev), f"{rms(acc[keep]):.10f}")
+            checks.add_row(
+                "solve_ivp DOP853 rtol=1e-12 atol=1e-14", fmt_s(wall), f"{nfev:,}", fmt_e(dev), f"{rms(acc[keep]):.10f}"
+            )
             rows.append(Row("scipy DOP853", "rtol=1e-12 atol=1e-14", wall, 1, dev, rms(acc[keep]), nfev))
         except OverBudget:
-            checks.add_row("solve_ivp DOP853 rtol=1e-12 atol=1e-14", f"> {args.reference_cap:.0f} s (stopped)", "", "", "")
+            checks.add_row(
+                "solve_ivp DOP853 rtol=1e-12 atol=1e-14", f"> {args.reference_cap:.0f} s (stopped)", "", "", ""
+            )
         say("   running DOP853 restarted at every grid point with switch events, rtol=1e-13 (about a minute) ...")
         try:
             t0 = time.perf_counter()
@@ -426,10 +467,19 @@ def part_peer(cases: dict[str, Case], args) -> None:
             check_dev["segmented"] = dev
             checks.add_row(
                 "DOP853 per grid interval + switch events, rtol=1e-13 atol=1e-15",
-                fmt_s(wall), f"{nfev:,}", fmt_e(dev), f"{rms(acc[keep]):.10f}",
+                fmt_s(wall),
+                f"{nfev:,}",
+                fmt_e(dev),
+                f"{rms(acc[keep]):.10f}",
             )
         except OverBudget:
-            checks.add_row("DOP853 per grid interval + switch events, rtol=1e-13 atol=1e-15", f"> {args.reference_cap:.0f} s (stopped)", "", "", "")
+            checks.add_row(
+                "DOP853 per grid interval + switch events, rtol=1e-13 atol=1e-15",
+                f"> {args.reference_cap:.0f} s (stopped)",
+                "",
+                "",
+                "",
+            )
     console.print(checks)
     if "segmented" in check_dev and check_dev["segmented"] < 1e-12:
         say(
@@ -465,7 +515,11 @@ def part_peer(cases: dict[str, Case], args) -> None:
     targets = {1: gearcm_dev[1], 2: gearcm_dev[2]}
     say(
         f"\n   RK45 scan: rtol {', '.join(f'{r:g}' for r in rtols)}"
-        + (" (--quick: tighter ones skipped)" if args.quick else f"; then {', '.join(f'{r:g}' for r in RK45_EXTENSION)} while gearcm's accuracy is unmet")
+        + (
+            " (--quick: tighter ones skipped)"
+            if args.quick
+            else f"; then {', '.join(f'{r:g}' for r in RK45_EXTENSION)} while gearcm's accuracy is unmet"
+        )
         + f"; a run is stopped after {args.cap:.0f} s and ends the scan"
     )
     rhs = make_rhs(case)
@@ -490,7 +544,19 @@ def part_peer(cases: dict[str, Case], args) -> None:
                     n += 1
         except OverBudget:
             stopped = rtol
-            scan.append(Row("scipy RK45", f"rtol={rtol:g} atol={atol:g}", None, 1, None, None, None, f"stopped at {args.cap:.0f} s", rtol))
+            scan.append(
+                Row(
+                    "scipy RK45",
+                    f"rtol={rtol:g} atol={atol:g}",
+                    None,
+                    1,
+                    None,
+                    None,
+                    None,
+                    f"stopped at {args.cap:.0f} s",
+                    rtol,
+                )
+            )
             break
         dev = float(np.max(np.abs(acc[keep] - a_ref)))
         scan.append(Row("scipy RK45", f"rtol={rtol:g} atol={atol:g}", wall, n, dev, rms(acc[keep]), nfev, rtol=rtol))
@@ -502,9 +568,11 @@ def part_peer(cases: dict[str, Case], args) -> None:
         table.add_column(col, justify="right", no_wrap=True)
     for row in rows + scan:
         table.add_row(
-            row.solver, row.setting,
+            row.solver,
+            row.setting,
             fmt_s(row.wall) if row.wall is not None else row.note,
-            str(row.repeats), f"{row.nfev:,}" if row.nfev else "",
+            str(row.repeats),
+            f"{row.nfev:,}" if row.nfev else "",
             fmt_e(row.deviation) if row.deviation is not None else "",
             f"{row.rms:.10f}" if row.rms is not None else "",
             f"{row.wall / gearcm_wall[1]:,.0f}x" if row.wall is not None else "",
@@ -513,7 +581,16 @@ def part_peer(cases: dict[str, Case], args) -> None:
 
     # Equal accuracy.
     summary = Table(title="equal accuracy: loosest RK45 rtol as accurate as gearcm", title_justify="left")
-    for col in ("gearcm", "its max |dev|", "its wall", "RK45 setting", "RK45 wall", "RK45 max |dev|", "ratio", f">= {RATIO_TARGET:.0f}x ?"):
+    for col in (
+        "gearcm",
+        "its max |dev|",
+        "its wall",
+        "RK45 setting",
+        "RK45 wall",
+        "RK45 max |dev|",
+        "ratio",
+        f">= {RATIO_TARGET:.0f}x ?",
+    ):
         summary.add_column(col, justify="right", no_wrap=True)
     finished = [r for r in scan if r.wall is not None]
     for substeps, target in targets.items():
@@ -522,8 +599,14 @@ def part_peer(cases: dict[str, Case], args) -> None:
         if match is not None:
             ratio = match.wall / g_wall
             summary.add_row(
-                f"substeps={substeps}", fmt_e(target), fmt_s(g_wall), match.setting, fmt_s(match.wall),
-                fmt_e(match.deviation), f"{ratio:,.0f}x", "meets" if ratio >= RATIO_TARGET else "MISSES",
+                f"substeps={substeps}",
+                fmt_e(target),
+                fmt_s(g_wall),
+                match.setting,
+                fmt_s(match.wall),
+                fmt_e(match.deviation),
+                f"{ratio:,.0f}x",
+                "meets" if ratio >= RATIO_TARGET else "MISSES",
             )
         else:
             # Not reached: RK45 needs a tighter rtol than any that finished; its run takes at
@@ -538,8 +621,13 @@ def part_peer(cases: dict[str, Case], args) -> None:
             best = min((r.deviation for r in finished), default=math.nan)
             ratio = bound / g_wall
             summary.add_row(
-                f"substeps={substeps}", fmt_e(target), fmt_s(g_wall), where,
-                f"> {fmt_s(bound)}", f"best {fmt_e(best)}", f"> {ratio:,.0f}x",
+                f"substeps={substeps}",
+                fmt_e(target),
+                fmt_s(g_wall),
+                where,
+                f"> {fmt_s(bound)}",
+                f"best {fmt_e(best)}",
+                f"> {ratio:,.0f}x",
                 "meets (bound)" if ratio >= RATIO_TARGET else "unknown",
             )
     console.print(summary)
@@ -571,7 +659,7 @@ def wind_available() -> tuple[bool, str]:
 
 def steady_only_copy(directory: Path) -> Path:
     text = PAPER_CONFIG.read_text()
-    new, count = re.subn(r'(?m)^(\s*wind\s*=\s*)\[[^\]]*\]', r'\1["steady"]', text)
+    new, count = re.subn(r"(?m)^(\s*wind\s*=\s*)\[[^\]]*\]", r'\1["steady"]', text)
     if count != 1:
         raise RuntimeError("could not find the scenarios' wind list in configs/paper.toml")
     path = directory / "paper-steady-only.toml"
@@ -585,7 +673,10 @@ def run_paper_once(config: Path, out: Path) -> tuple[float, subprocess.Completed
     t0 = time.perf_counter()
     proc = subprocess.run(
         gearcm_command() + ["simulate", str(config), "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
     )
     return time.perf_counter() - t0, proc
 
@@ -640,9 +731,13 @@ def part_paper() -> None:
 # --------------------------------------------------------------------------- main
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="skip the slowest RK45 tolerances and the DOP853 reference checks")
+    parser.add_argument(
+        "--quick", action="store_true", help="skip the slowest RK45 tolerances and the DOP853 reference checks"
+    )
     parser.add_argument("--cap", type=float, default=120.0, help="wall-time cap of one RK45 run, s (default 120)")
-    parser.add_argument("--reference-cap", type=float, default=600.0, help="wall-time cap of one DOP853 reference check, s")
+    parser.add_argument(
+        "--reference-cap", type=float, default=600.0, help="wall-time cap of one DOP853 reference check, s"
+    )
     parser.add_argument("--repeats", type=int, default=30, help="best-of-N repeats of the gearcm timings")
     args = parser.parse_args()
 

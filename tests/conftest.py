@@ -3,7 +3,8 @@
 Markers (registered in pyproject.toml): ``slow`` for every long test, and the kinds
 ``cli`` (a real ``gearcm`` process), ``resume`` (SIGKILL and resume), ``dask``, ``postgres``
 and ``chromium``; a test of one of those kinds is ``slow`` too (the hook below), so
-``pytest -m "not slow"`` (``make test-fast``) leaves them all out.
+``pytest -m "not slow"`` (``make test-fast``) leaves them all out. Under pytest-xdist the
+resume tests, minutes each, are collected first (see the hook).
 
 Fixtures:
 
@@ -40,6 +41,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.get_closest_marker("slow") is None and any(item.get_closest_marker(kind) for kind in SLOW_KINDS):
             item.add_marker(pytest.mark.slow)
+    if hasattr(config, "workerinput"):
+        # A pytest-xdist worker. The resume tests take minutes (most of `make test`): put them
+        # first, so that with --dist loadgroup --no-loadscope-reorder (the Makefile) each worker
+        # starts with one of them and the other tests fill in around them. Stable: the rest
+        # keep their order (the xdist_group("built") tests of test_build.py depend on it).
+        items.sort(key=lambda item: item.get_closest_marker("resume") is None)
 
 
 # --------------------------------------------------------------------------- the tiny run
@@ -119,12 +126,11 @@ def _synthetic_frame(effect: float = 8.0, windows: int = 2, seed: int = 0, **kw)
     return synthetic_features(params)
 
 
-def _write_table(path: Path, frame: pd.DataFrame, config_hash: str = "a" * 64,
-                 features_config: dict | None = None) -> Path:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def _write_table(
+    path: Path, frame: pd.DataFrame, config_hash: str = "a" * 64, features_config: dict | None = None
+) -> Path:
+    from gearcm.pipelines.formats.tables import write_features_table
 
-    table = pa.Table.from_pandas(frame, preserve_index=False)
     provenance = {
         "gearcm.version": "test",
         "gearcm.dataset_manifest_sha256": "0" * 64,
@@ -132,9 +138,7 @@ def _write_table(path: Path, frame: pd.DataFrame, config_hash: str = "a" * 64,
         "gearcm.features_config_hash": config_hash,
         "gearcm.features_config": json.dumps(features_config or {}, sort_keys=True),
     }
-    table = table.replace_schema_metadata({**(table.schema.metadata or {}), **provenance})
-    pq.write_table(table, path)
-    return path
+    return write_features_table(frame, provenance, path)
 
 
 @pytest.fixture(scope="session")

@@ -10,15 +10,25 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from typer.testing import CliRunner
 
 from gearcm.pipelines.cli import app
-from gearcm.pipelines.formats.mcap import MESSAGE_ENCODING, SCHEMA_ENCODING, SCHEMA_NAME, SIGNAL_BLOCK_DEFINITION, Recording, Signal, encode_signal_block, read_recording, write_recording
 from gearcm.pipelines.common import sha256_file
+from gearcm.pipelines.formats.mcap import (
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    SCHEMA_NAME,
+    SIGNAL_BLOCK_DEFINITION,
+    Recording,
+    Signal,
+    encode_signal_block,
+    read_recording,
+    write_recording,
+)
 
 # Two recordings (healthy, cracked) of 1,385 samples at 40 kHz; windows of 396 + 400 samples.
 TINY_CONFIG = """\
@@ -304,8 +314,12 @@ def _scalar(kind):
 def _mistyped():
     st = _st()
     return st.one_of(
-        st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True), st.text(max_size=6),
-        st.lists(st.integers(-2, 2), max_size=3), st.dictionaries(st.text(max_size=4), st.integers(), max_size=2),
+        st.booleans(),
+        st.integers(-5, 5),
+        st.floats(allow_nan=True),
+        st.text(max_size=6),
+        st.lists(st.integers(-2, 2), max_size=3),
+        st.dictionaries(st.text(max_size=4), st.integers(), max_size=2),
     )
 
 
@@ -338,9 +352,7 @@ def section_strategy(model, depth: int = 0):
     and now and then a misspelt field."""
     st = _st()
     fields = model.model_fields
-    known = st.fixed_dictionaries(
-        {}, optional={name: _value_for(f.annotation, depth) for name, f in fields.items()}
-    )
+    known = st.fixed_dictionaries({}, optional={name: _value_for(f.annotation, depth) for name, f in fields.items()})
     misspelt = st.dictionaries(st.sampled_from([n + "s" for n in fields] or ["x"]), _mistyped(), max_size=1)
     return st.builds(lambda a, b: {**a, **b}, known, st.one_of(st.just({}), misspelt))
 
@@ -364,8 +376,8 @@ def _config_floats_finite(value) -> bool:
 def check_config_mapping(data: dict, workdir: Path | None = None) -> str:
     """parse_config raises only ConfigError; a valid config round-trips through resolved()
     (same hash) and plans its recordings (what `config validate` does) without a crash."""
-    from gearcm.pipelines.config import config_hash, parse_config, resolved
     from gearcm.pipelines.common import section_hash
+    from gearcm.pipelines.config import config_hash, parse_config, resolved
     from gearcm.pipelines.errors import ConfigError
     from gearcm.pipelines.stages.simulate import plan_recordings
 
@@ -443,8 +455,10 @@ def small_recording_bytes(workdir: Path) -> bytes:
         "shaft_angle": Signal("shaft_angle", np.linspace(0, 6, 300), 40000.0, "rad"),
         "torque": Signal("torque", np.full(120, 190.0), 16000.0, "N m", start_time=0.001),
     }
-    metadata = {"gearcm.labels": {"recording_id": "fuzz", "health": "healthy"},
-                "gearcm.parameters.derived": {"shaft_frequency_hz": "202.0"}}
+    metadata = {
+        "gearcm.labels": {"recording_id": "fuzz", "health": "healthy"},
+        "gearcm.parameters.derived": {"shaft_frequency_hz": "202.0"},
+    }
     attachments = {"config.toml": ("application/toml", b"[run]\nname = 'fuzz'\n")}
     path = workdir / "base.mcap"
     write_recording(path, Recording(signals, metadata, attachments), library=LIBRARY, block_size=64)
@@ -515,11 +529,13 @@ def signal_mcap_strategy():
     st = _st()
     number_text = st.one_of(
         st.sampled_from(["4", "0", "-1", "1e3", "nan", "inf", "-inf", "", "4.0", "x", "1" * 30]),
-        st.floats(allow_nan=True).map(repr), st.integers(-10, 10).map(str),
+        st.floats(allow_nan=True).map(repr),
+        st.integers(-10, 10).map(str),
     )
     metadata = st.fixed_dictionaries(
-        {}, optional={k: number_text for k in ("sample_rate", "n_samples", "start_time", "block_size")} | {
-            "unit": st.sampled_from(["m/s^2", "", "N m"])},
+        {},
+        optional={k: number_text for k in ("sample_rate", "n_samples", "start_time", "block_size")}
+        | {"unit": st.sampled_from(["m/s^2", "", "N m"])},
     )
     return st.tuples(
         metadata,
@@ -545,7 +561,9 @@ def csv_text_strategy():
     cell = st.one_of(
         st.floats(allow_nan=True, allow_infinity=True).map(repr),
         st.integers(-5, 100).map(str),
-        st.sampled_from(["", " ", "time", "torque", "Torque", "#", '"', '"1,2"', "nan", "1e400", "-", "1,5", "\x00", "\ufeff"]),
+        st.sampled_from(
+            ["", " ", "time", "torque", "Torque", "#", '"', '"1,2"', "nan", "1e400", "-", "1,5", "\x00", "\ufeff"]
+        ),
         st.text(max_size=4),
     )
     row = st.lists(cell, max_size=4)
@@ -558,7 +576,7 @@ def csv_text_strategy():
     def nearly_valid(steps, torques, delim, spoil):
         rows = [["time", "torque"]]
         t = 0.0
-        for step, value in zip(steps, torques):
+        for step, value in zip(steps, torques, strict=False):  # two independent lists: the shorter sets the rows
             t += step
             rows.append([repr(t), repr(value)])
         for where, junk in spoil:  # a few cells replaced by junk
@@ -569,8 +587,13 @@ def csv_text_strategy():
     finite = st.floats(-1e6, 1e6)
     return st.one_of(
         st.builds(render, header, st.lists(row, max_size=8), delimiter, st.sampled_from(["\n", "\r\n", "\r"])),
-        st.builds(nearly_valid, st.lists(st.floats(1e-3, 1.0), min_size=1, max_size=8), st.lists(finite, max_size=8),
-                  st.sampled_from([",", ";", "\t"]), st.lists(st.tuples(st.floats(0, 1, exclude_max=True), cell), max_size=2)),
+        st.builds(
+            nearly_valid,
+            st.lists(st.floats(1e-3, 1.0), min_size=1, max_size=8),
+            st.lists(finite, max_size=8),
+            st.sampled_from([",", ";", "\t"]),
+            st.lists(st.tuples(st.floats(0, 1, exclude_max=True), cell), max_size=2),
+        ),
         st.text(max_size=80),
     )
 
@@ -596,8 +619,14 @@ def check_torque_text(text: str, workdir: Path) -> str:
             continue
         except Exception as error:
             raise _unexpected(name, error) from error
-        ok = (time.shape == torque.shape and time.ndim == 1 and time.size >= 2 and np.all(np.diff(time) > 0)
-              and np.all(np.isfinite(time)) and np.all(np.isfinite(torque)))
+        ok = (
+            time.shape == torque.shape
+            and time.ndim == 1
+            and time.size >= 2
+            and np.all(np.diff(time) > 0)
+            and np.all(np.isfinite(time))
+            and np.all(np.isfinite(torque))
+        )
         if not ok:
             raise _unexpected(f"{name} returned an invalid series: {time!r} {torque!r}")
         outcome = "accepted"
@@ -632,7 +661,9 @@ def check_importers_text(text: str, workdir: Path) -> str:
             outcome = "accepted"
         except GearcmError as error:
             if str(path) not in str(error):
-                raise _unexpected(f"gearcm.pipelines.formats.recordings.{name}: error not naming the file: {error}") from None
+                raise _unexpected(
+                    f"gearcm.pipelines.formats.recordings.{name}: error not naming the file: {error}"
+                ) from None
         except Exception as error:
             raise _unexpected(f"gearcm.pipelines.formats.recordings.{name}", error) from error
     return outcome

@@ -6,8 +6,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: source folder -> the import name setuptools maps it to (pyproject.toml)
-FOLDERS = {"gearcm": "gearcm", "simulate": "gearcm.simulate", "features": "gearcm.features",
-           "detect": "gearcm.detect", "pipelines": "gearcm.pipelines"}
+FOLDERS = {
+    "gearcm": "gearcm",
+    "simulate": "gearcm.simulate",
+    "features": "gearcm.features",
+    "detect": "gearcm.detect",
+    "pipelines": "gearcm.pipelines",
+}
 
 
 def source_modules() -> dict[str, Path]:

@@ -15,47 +15,12 @@ from gearcm.pipelines.formats.mcap import read_recording
 from gearcm.pipelines.formats.tables import read_features
 from gearcm.pipelines.history import open_history, runs, trend
 
-TINY = """
-[run]
-name = "api"
-seed = 3
-
-[simulate]
-revolutions = 24
-transient_revolutions = 1
-
-[simulate.scenarios]
-severities_percent = [16.0]
-wind = ["steady"]
-
-[simulate.scenarios.internal_settings]
-first = [0.01, 0.004, 0.002]
-second = [0.02, 0.001, 0.009]
-
-[simulate.sensor]
-sample_rate = 20000.0
-outputs = ["acceleration", "shaft_angle"]
-
-[features]
-methods = ["fourier", "tsa"]
-
-[features.windows]
-delay_revolutions = 3
-extra_samples = 1000
-levels = 3
-
-[detect]
-detectors = ["logistic"]
-feature_sets = ["fourier"]
-protocols = ["grouped_cv"]
-n_boot = 0
-"""
-
 
 @pytest.fixture
-def tiny(tmp_path):
+def tiny(tmp_path, tiny_run_toml):
+    """The tiny run of tests/conftest.py, as a config file of this test."""
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
+    path.write_text(tiny_run_toml)
     return path
 
 
@@ -87,7 +52,10 @@ def test_run_records_the_history_as_the_cli_does(tiny, tmp_path):
 
     result = CliRunner().invoke(app, ["run", str(tiny), "--out", str(tmp_path / "cli")])
     assert result.exit_code == 0, result.output
-    with open_history(tmp_path / "api" / "history.sqlite") as api, open_history(tmp_path / "cli" / "history.sqlite") as cli:
+    with (
+        open_history(tmp_path / "api" / "history.sqlite") as api,
+        open_history(tmp_path / "cli" / "history.sqlite") as cli,
+    ):
         api_runs, cli_runs = runs(api), runs(cli)
         assert len(api_runs) == 2 and len(cli_runs) == 1
         columns = ["config_name", "config_hash", "dataset_hash", "features_hash", "code_version", "n_metrics"]
@@ -110,8 +78,9 @@ def test_one_recording_and_its_features_are_the_stages(tiny, tmp_path):
         np.testing.assert_array_equal(stored.signals[name].samples, samples)
     assert stored.signals["acceleration"].sample_rate == record.sample_rate
 
-    calculator = gearcm.WindowFeatures(config.features.params(), record.sample_rate,
-                                       job.physical.shaft_frequency, job.physical.teeth_driving)
+    calculator = gearcm.WindowFeatures(
+        config.features.params(), record.sample_rate, job.physical.shaft_frequency, job.physical.teeth_driving
+    )
     table = calculator.table(record.channels["acceleration"], record.channels["shaft_angle"])
     frame, _ = read_features(outcome.out / "features" / "features.parquet")
     rows = frame[frame["recording_id"] == job.recording_id].reset_index(drop=True)

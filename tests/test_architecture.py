@@ -72,7 +72,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state and (cycle := dfs(nxt)):
                 return cycle
         stack.pop()
@@ -107,8 +107,11 @@ def _layer(module: str) -> int | None:
 
 
 def test_every_pipelines_part_has_a_layer():
-    names = {p.stem if p.is_file() else p.name for p in (ROOT / "pipelines").iterdir()
-             if p.name != "__init__.py" and (p.suffix == ".py" or (p / "__init__.py").exists())}
+    names = {
+        p.stem if p.is_file() else p.name
+        for p in (ROOT / "pipelines").iterdir()
+        if p.name != "__init__.py" and (p.suffix == ".py" or (p / "__init__.py").exists())
+    }
     assert names == set().union(*LAYERS)
 
 
@@ -129,8 +132,19 @@ def test_pure_packages_do_not_import_pipelines(graph):
 
 def test_pure_packages_do_no_file_io():
     """No open(), no file writers or readers, no CLI in the pure packages."""
-    forbidden_calls = {"open", "to_parquet", "to_csv", "read_csv", "read_parquet", "savez", "save", "write_text",
-                       "read_text", "write_bytes", "read_bytes"}
+    forbidden_calls = {
+        "open",
+        "to_parquet",
+        "to_csv",
+        "read_csv",
+        "read_parquet",
+        "savez",
+        "save",
+        "write_text",
+        "read_text",
+        "write_bytes",
+        "read_bytes",
+    }
     forbidden_modules = {"typer", "rich", "matplotlib", "pathlib", "tomllib"}
     for folder in ("simulate", "features", "detect"):
         for path in (ROOT / folder).rglob("*.py"):

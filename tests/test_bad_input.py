@@ -106,8 +106,20 @@ def _bad_mcap(kind: str, good: bytes, folder: Path) -> tuple[Path, str]:
 
 
 MCAP_KINDS = [
-    "missing", "directory", "empty", "text", "cut1", "cut50", "cut99", "closed-after-cut",
-    "flipped-data", "foreign", "no-sample-rate", "rate-zero", "rate-nan", "rate-text",
+    "missing",
+    "directory",
+    "empty",
+    "text",
+    "cut1",
+    "cut50",
+    "cut99",
+    "closed-after-cut",
+    "flipped-data",
+    "foreign",
+    "no-sample-rate",
+    "rate-zero",
+    "rate-nan",
+    "rate-text",
 ]
 
 
@@ -127,19 +139,30 @@ def test_bad_recording_file(tiny, tmp_path, kind, command):
 def test_block_sample_rate_inconsistent_with_the_channel(tmp_path):
     """The channel says 1000 Hz, the block says 2000 Hz: export decodes blocks and refuses."""
     path = write_signal_mcap(
-        tmp_path / "rate.mcap", np.ones(4), block_rate=2000.0,
+        tmp_path / "rate.mcap",
+        np.ones(4),
+        block_rate=2000.0,
         channel_metadata={"unit": "m/s^2", "n_samples": "4", "sample_rate": "1000.0", "block_size": "8192"},
     )
-    assert_error(*run_cli("export", path, "-c", "acceleration", "-o", tmp_path / "a.csv"), 1,
-                 path, "sample_rate 2000.0 differs from the channel's 1000.0")
+    assert_error(
+        *run_cli("export", path, "-c", "acceleration", "-o", tmp_path / "a.csv"),
+        1,
+        path,
+        "sample_rate 2000.0 differs from the channel's 1000.0",
+    )
     assert not (tmp_path / "a.csv").exists()
 
 
 def test_export_usage_errors(tiny, tmp_path):
     mcap = tiny["dataset"] / HEALTHY
     assert_error(*run_cli("export", mcap, "-c", "acceleration", "-o", tmp_path / "a.xlsx"), 2, "--out", ".xlsx")
-    assert_error(*run_cli("export", mcap, "-c", "temperature", "-o", tmp_path / "a.npy"), 1,
-                 mcap, "'temperature' not in the recording", "available: acceleration")
+    assert_error(
+        *run_cli("export", mcap, "-c", "temperature", "-o", tmp_path / "a.npy"),
+        1,
+        mcap,
+        "'temperature' not in the recording",
+        "available: acceleration",
+    )
     target = tmp_path / "no" / "such" / "dir" / "a.npy"
     assert_error(*run_cli("export", mcap, "-c", "acceleration", "-o", target), 1, target, "cannot write")
 
@@ -159,16 +182,24 @@ def _manifest_without_file_key(dataset: Path) -> None:
 
 DATASET_CASES = {
     # name: (make the bad dataset from a copy, file whose name the message gives, what it says)
-    "manifest-not-json": (lambda d: (d / "manifest.json").write_text("{not json"), "manifest.json",
-                          "not a valid gearcm manifest"),
+    "manifest-not-json": (
+        lambda d: (d / "manifest.json").write_text("{not json"),
+        "manifest.json",
+        "not a valid gearcm manifest",
+    ),
     "manifest-entry-without-file": (_manifest_without_file_key, "manifest.json", "not a valid gearcm manifest"),
     "recording-missing": (lambda d: (d / HEALTHY).unlink(), HEALTHY, "listed in the manifest but missing"),
-    "recording-modified": (lambda d: (d / HEALTHY).write_bytes(flipped((d / HEALTHY).read_bytes(), [5000])),
-                           HEALTHY, "SHA-256 differs from the manifest"),
-    "recording-truncated": (lambda d: ((d / HEALTHY).write_bytes((d / HEALTHY).read_bytes()[:9000]),
-                                       refresh_manifest(d)), HEALTHY, "truncated or incomplete MCAP"),
-    "recording-foreign": (lambda d: (write_foreign_mcap(d / HEALTHY), refresh_manifest(d)), HEALTHY,
-                          "foreign MCAP"),
+    "recording-modified": (
+        lambda d: (d / HEALTHY).write_bytes(flipped((d / HEALTHY).read_bytes(), [5000])),
+        HEALTHY,
+        "SHA-256 differs from the manifest",
+    ),
+    "recording-truncated": (
+        lambda d: ((d / HEALTHY).write_bytes((d / HEALTHY).read_bytes()[:9000]), refresh_manifest(d)),
+        HEALTHY,
+        "truncated or incomplete MCAP",
+    ),
+    "recording-foreign": (lambda d: (write_foreign_mcap(d / HEALTHY), refresh_manifest(d)), HEALTHY, "foreign MCAP"),
 }
 
 
@@ -216,10 +247,14 @@ def _nan_at(i):
 SIGNAL_CASES = {
     # name: (rewrite_recording changes, what the message says)
     "nan": ({"signals": with_samples("acceleration", _nan_at(100))}, "'acceleration' holds NaN or infinite values"),
-    "inf": ({"signals": with_samples("acceleration", lambda x: np.where(np.arange(x.size) == 7, np.inf, x))},
-            "'acceleration' holds NaN or infinite values"),
-    "constant": ({"signals": with_samples("acceleration", lambda x: np.full_like(x, 3.0))},
-                 "'acceleration' is constant"),
+    "inf": (
+        {"signals": with_samples("acceleration", lambda x: np.where(np.arange(x.size) == 7, np.inf, x))},
+        "'acceleration' holds NaN or infinite values",
+    ),
+    "constant": (
+        {"signals": with_samples("acceleration", lambda x: np.full_like(x, 3.0))},
+        "'acceleration' is constant",
+    ),
     "shorter-than-a-window": ({"signals": cut_all(500)}, "500 samples are shorter than one window of 796"),
     "empty-signal": ({"signals": cut_all(0)}, "0 samples are shorter than one window"),
     "no-acceleration-channel": ({"signals": _without("acceleration")}, "no channel 'acceleration' (features.signal)"),
@@ -227,10 +262,14 @@ SIGNAL_CASES = {
     "shaft-speed-negative": ({"metadata": _set_shaft("-202.0")}, "no shaft frequency in the metadata"),
     "shaft-speed-text": ({"metadata": _set_shaft("fast")}, "no shaft frequency in the metadata"),
     "shaft-speed-infinite": ({"metadata": _set_shaft("Infinity")}, "no shaft frequency in the metadata"),
-    "shaft-speed-above-nyquist": ({"metadata": _set_shaft("30000.0")},
-                                  "shaft frequency 30000 Hz is not below half the sample rate"),
-    "shaft-angle-other-rate": ({"signals": _shaft_angle_at_half_rate},
-                               "'shaft_angle' (20000 Hz, 693 samples) does not match 'acceleration'"),
+    "shaft-speed-above-nyquist": (
+        {"metadata": _set_shaft("30000.0")},
+        "shaft frequency 30000 Hz is not below half the sample rate",
+    ),
+    "shaft-angle-other-rate": (
+        {"signals": _shaft_angle_at_half_rate},
+        "'shaft_angle' (20000 Hz, 693 samples) does not match 'acceleration'",
+    ),
 }
 
 
@@ -246,13 +285,21 @@ def test_bad_signals(tiny, tmp_path, case):
 def test_features_usage_errors(tiny, tmp_path):
     deep = tmp_path / "deep.toml"
     deep.write_text(tiny["config"].read_text().replace("levels = 4", "levels = 12"))
-    assert_error(*_features(tiny["dataset"], deep, tmp_path / "out"), 2, "features.windows.levels",
-                 "too deep for windows of 796 samples")
+    assert_error(
+        *_features(tiny["dataset"], deep, tmp_path / "out"),
+        2,
+        "features.windows.levels",
+        "too deep for windows of 796 samples",
+    )
     a_file = tmp_path / "taken"
     a_file.write_text("")
     assert_error(*_features(tiny["dataset"], tiny["config"], a_file), 2, a_file, "not a directory")
-    assert_error(*_features(tiny["dataset"], tmp_path / "nope.toml", tmp_path / "out"), 2,
-                 tmp_path / "nope.toml", "config file not found")
+    assert_error(
+        *_features(tiny["dataset"], tmp_path / "nope.toml", tmp_path / "out"),
+        2,
+        tmp_path / "nope.toml",
+        "config file not found",
+    )
 
 
 # --------------------------------------------------------------------------- configs
@@ -316,14 +363,22 @@ def test_unknown_torque_unit_is_a_config_error(tmp_path):
 
 def _wind_config(tmp_path: Path, csv: Path, **wind) -> Path:
     config = tmp_path / "wind.toml"
-    config.write_text(to_toml({
-        "simulate": {
-            "revolutions": 3, "transient_revolutions": 1,
-            "wind": {"source": "csv", "path": str(csv), "channel": "torque", **wind},
-            "scenarios": {"severities_percent": [13.0], "wind": ["turbulent"],
-                          "internal_settings": {"first": [0.01, 0.004, 0.002]}},
-        }
-    }))
+    config.write_text(
+        to_toml(
+            {
+                "simulate": {
+                    "revolutions": 3,
+                    "transient_revolutions": 1,
+                    "wind": {"source": "csv", "path": str(csv), "channel": "torque", **wind},
+                    "scenarios": {
+                        "severities_percent": [13.0],
+                        "wind": ["turbulent"],
+                        "internal_settings": {"first": [0.01, 0.004, 0.002]},
+                    },
+                }
+            }
+        )
+    )
     return config
 
 
@@ -336,17 +391,27 @@ GOOD_TORQUE = pd.DataFrame({"time": np.arange(50) * 0.1, "torque": 1000 + 50 * n
 
 CSV_CASES = {
     "missing": (None, "file not found"),
-    "wrong-columns": (GOOD_TORQUE.rename(columns={"torque": "power"}),
-                      "torque column 'torque' not found; available columns: time, power"),
-    "non-numeric": (GOOD_TORQUE.astype(object).assign(torque=lambda f: f["torque"].where(f.index != 7, "n/a")),
-                    "line 9: non-numeric value 'n/a' in column 'torque'"),
-    "infinite": (GOOD_TORQUE.assign(torque=lambda f: f["torque"].where(f.index != 3, np.inf)),
-                 "line 5: non-finite value 'inf' in column 'torque'"),
-    "nan": (GOOD_TORQUE.assign(torque=lambda f: f["torque"].where(f.index != 3, np.nan)),
-            "line 5: non-numeric value '' in column 'torque'"),
+    "wrong-columns": (
+        GOOD_TORQUE.rename(columns={"torque": "power"}),
+        "torque column 'torque' not found; available columns: time, power",
+    ),
+    "non-numeric": (
+        GOOD_TORQUE.astype(object).assign(torque=lambda f: f["torque"].where(f.index != 7, "n/a")),
+        "line 9: non-numeric value 'n/a' in column 'torque'",
+    ),
+    "infinite": (
+        GOOD_TORQUE.assign(torque=lambda f: f["torque"].where(f.index != 3, np.inf)),
+        "line 5: non-finite value 'inf' in column 'torque'",
+    ),
+    "nan": (
+        GOOD_TORQUE.assign(torque=lambda f: f["torque"].where(f.index != 3, np.nan)),
+        "line 5: non-numeric value '' in column 'torque'",
+    ),
     "too-short": (GOOD_TORQUE.head(1), "expected at least 2 data rows, found 1"),
-    "time-not-increasing": (GOOD_TORQUE.assign(time=lambda f: f["time"].where(f.index != 10, 0.0)),
-                            "line 12: time must be strictly increasing"),
+    "time-not-increasing": (
+        GOOD_TORQUE.assign(time=lambda f: f["time"].where(f.index != 10, 0.0)),
+        "line 12: time must be strictly increasing",
+    ),
     "empty": (GOOD_TORQUE.head(0).iloc[:, :0], "empty file"),
 }
 
@@ -375,11 +440,18 @@ def test_unsupported_torque_unit_names_the_file(tmp_path):
 
 # --------------------------------------------------------------------------- numerical failure: simulate
 
-DIVERGING = {"simulate": {
-    "revolutions": 4, "transient_revolutions": 1,
-    "gear_pair": {"damping_ratio": 1000.0},  # valid (>= 0) but far beyond RK4's stability at max_step
-    "scenarios": {"severities_percent": [13.0], "wind": ["steady"], "internal_settings": {"first": [0.01, 0.004, 0.002]}},
-}}
+DIVERGING = {
+    "simulate": {
+        "revolutions": 4,
+        "transient_revolutions": 1,
+        "gear_pair": {"damping_ratio": 1000.0},  # valid (>= 0) but far beyond RK4's stability at max_step
+        "scenarios": {
+            "severities_percent": [13.0],
+            "wind": ["steady"],
+            "internal_settings": {"first": [0.01, 0.004, 0.002]},
+        },
+    }
+}
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
@@ -387,8 +459,12 @@ def test_diverging_integration_names_the_scenario_and_time_and_writes_nothing(tm
     config = tmp_path / "diverge.toml"
     config.write_text(to_toml(DIVERGING))
     out = tmp_path / "out"
-    line = assert_error(*run_cli("simulate", config, "--out", out, "--jobs", jobs), 1,
-                        "first-sev13-steady-r0-", "the integration diverged at t = ")
+    line = assert_error(
+        *run_cli("simulate", config, "--out", out, "--jobs", jobs),
+        1,
+        "first-sev13-steady-r0-",
+        "the integration diverged at t = ",
+    )
     assert line.rstrip().endswith(" s")  # the physical time too
     assert not list(out.glob("*.mcap")) and not (out / "manifest.json").exists()
     assert not list(out.glob(".*.tmp"))
@@ -473,8 +549,11 @@ def _text_feature(frame):
 
 TABLE_CONTENT_CASES = {
     # name: (change of the real table, commands, what the message says)
-    "no-labels": (lambda f: f.drop(columns=[c for c in f.columns if c.startswith("label.")]),
-                  ["train", "evaluate"], "cannot read the health labels"),
+    "no-labels": (
+        lambda f: f.drop(columns=[c for c in f.columns if c.startswith("label.")]),
+        ["train", "evaluate"],
+        "cannot read the health labels",
+    ),
     # NaN feature values are imputed by the detectors (documented policy, detect/detectors.py);
     # a column of text where the model expects numbers is refused.
     "text-feature": (_text_feature, ["train", "apply"], "wavelet.1.rms"),
@@ -495,12 +574,23 @@ def test_bad_features_table_content(tiny, tmp_path, case, command):
 
 def test_detect_usage_errors(tiny, tmp_path):
     table, config = tiny["table"], tiny["config"]
-    assert_error(*run_cli("detect", "train", table, "-c", config, "-o", tmp_path / "m", "--feature-set", "fft"), 2,
-                 "--feature-set 'fft'")
-    assert_error(*run_cli("detect", "train", table, "-c", config, "-o", tmp_path / "m", "--detector", "nn"), 2,
-                 "--detector", "unknown detector 'nn'")
-    assert_error(*run_cli("detect", "evaluate", table, "-c", config, "-o", tmp_path / "r", "--dataset",
-                          tmp_path / "nope"), 1, tmp_path / "nope", "--dataset is not a directory")
+    assert_error(
+        *run_cli("detect", "train", table, "-c", config, "-o", tmp_path / "m", "--feature-set", "fft"),
+        2,
+        "--feature-set 'fft'",
+    )
+    assert_error(
+        *run_cli("detect", "train", table, "-c", config, "-o", tmp_path / "m", "--detector", "nn"),
+        2,
+        "--detector",
+        "unknown detector 'nn'",
+    )
+    assert_error(
+        *run_cli("detect", "evaluate", table, "-c", config, "-o", tmp_path / "r", "--dataset", tmp_path / "nope"),
+        1,
+        tmp_path / "nope",
+        "--dataset is not a directory",
+    )
     assert not (tmp_path / "m").exists()
 
 

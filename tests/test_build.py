@@ -75,7 +75,9 @@ def test_one_parameter_reruns_only_what_depends_on_it(built, tiny_run_config, tm
     assert read_lock(out)["config"]["overrides"] == ["detect.n_boot=5"]
     # a features change reruns features and, its table being new, evaluate
     lines.clear()
-    outcome = run_pipeline(tiny_run_config, out, overrides=["detect.n_boot=5", "features.windows.overlap=0.25"], log=lines.append)
+    outcome = run_pipeline(
+        tiny_run_config, out, overrides=["detect.n_boot=5", "features.windows.overlap=0.25"], log=lines.append
+    )
     assert _ran(outcome) == ["features", "evaluate"]
     assert any("features.windows.overlap: 0.5 -> 0.25" in line for line in lines)
     assert any("evaluate: running (features artifact changed" in line for line in lines)
@@ -151,8 +153,19 @@ def test_a_running_dask_scheduler_by_address_builds_the_same_bytes(built, tiny_r
 
 @pytest.mark.dask
 def test_an_unreachable_scheduler_is_a_clear_error(tiny_run_config, tmp_path):
-    result = runner.invoke(app, ["run", str(tiny_run_config), "--out", str(tmp_path / "x"), "--executor", "dask",
-                                 "--address", "tcp://127.0.0.1:9"])
+    result = runner.invoke(
+        app,
+        [
+            "run",
+            str(tiny_run_config),
+            "--out",
+            str(tmp_path / "x"),
+            "--executor",
+            "dask",
+            "--address",
+            "tcp://127.0.0.1:9",
+        ],
+    )
     assert result.exit_code == 1 and "cannot reach a Dask scheduler" in result.output, result.output
 
 
@@ -225,7 +238,9 @@ def test_cli_run_records_each_new_evaluation_in_the_run_history(tiny_run_config,
     with open_history(out / "history.sqlite") as history:
         assert len(runs(history)) == 2  # the rerun with nothing changed adds no row
     shared = tmp_path / "team.sqlite"
-    result = runner.invoke(app, ["run", str(tiny_run_config), "--out", str(out), "--force", "evaluate", "--db", str(shared)])
+    result = runner.invoke(
+        app, ["run", str(tiny_run_config), "--out", str(out), "--force", "evaluate", "--db", str(shared)]
+    )
     assert result.exit_code == 0 and f"appended to {shared}" in result.output
 
 
@@ -235,13 +250,30 @@ def test_evaluate_appends_history_and_fails_on_a_real_regression(built, tiny_run
     """Burying the signal in sensor noise (SNR -20 dB) must register as a regression."""
     out, _, _ = built
     db = tmp_path / "history.sqlite"
-    first = runner.invoke(app, ["evaluate", str(tiny_run_config), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"])
+    first = runner.invoke(
+        app, ["evaluate", str(tiny_run_config), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"]
+    )
     assert first.exit_code == 0, first.output
     assert "history: run 1 appended" in first.output
-    again = runner.invoke(app, ["evaluate", str(tiny_run_config), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"])
+    again = runner.invoke(
+        app, ["evaluate", str(tiny_run_config), "--out", str(out), "--db", str(db), "--fail-on-regression", "0.05"]
+    )
     assert again.exit_code == 0, again.output  # same metrics: no regression
-    noisy = runner.invoke(app, ["evaluate", str(tiny_run_config), "--out", str(out), "--db", str(db),
-                                "--set", "simulate.sensor.snr_db=-20.0", "--fail-on-regression", "0.05"])
+    noisy = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(tiny_run_config),
+            "--out",
+            str(out),
+            "--db",
+            str(db),
+            "--set",
+            "simulate.sensor.snr_db=-20.0",
+            "--fail-on-regression",
+            "0.05",
+        ],
+    )
     assert noisy.exit_code == 3, noisy.output
     assert "roc_auc" in noisy.output and "Traceback" not in noisy.output
     history = runner.invoke(app, ["history", "--db", str(db), "--plot", str(tmp_path / "trend.png")])
@@ -252,7 +284,9 @@ def test_evaluate_appends_history_and_fails_on_a_real_regression(built, tiny_run
 
 
 def test_evaluate_with_a_bad_database_fails_before_running(tiny_run_config, tmp_path):
-    result = runner.invoke(app, ["evaluate", str(tiny_run_config), "--out", str(tmp_path / "r"), "--db", "mysql+nothing://x/y"])
+    result = runner.invoke(
+        app, ["evaluate", str(tiny_run_config), "--out", str(tmp_path / "r"), "--db", "mysql+nothing://x/y"]
+    )
     assert result.exit_code == 2 and "--db" in result.output
     assert not (tmp_path / "r").exists()
 

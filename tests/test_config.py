@@ -45,12 +45,13 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
 
 def test_extends_lays_the_file_over_its_base(tmp_path):
     _write(tmp_path, "base.toml", BASE)
-    child = _write(tmp_path, "child.toml", 'extends = "base.toml"\n[run]\nname = "child"\n'
-                   "[simulate.sensor]\nsnr_db = 20.0\n")
+    child = _write(
+        tmp_path, "child.toml", 'extends = "base.toml"\n[run]\nname = "child"\n[simulate.sensor]\nsnr_db = 20.0\n'
+    )
     config, raw = load_config(child)
-    assert config.run.name == "child" and config.run.seed == 3          # kept from the base
-    assert config.simulate.sensor.snr_db == 20.0                        # added by the child
-    assert config.simulate.sensor.sample_rate == 40000.0                # sibling key kept
+    assert config.run.name == "child" and config.run.seed == 3  # kept from the base
+    assert config.simulate.sensor.snr_db == 20.0  # added by the child
+    assert config.simulate.sensor.sample_rate == 40000.0  # sibling key kept
     assert raw == child.read_bytes()
 
 
@@ -107,8 +108,8 @@ def test_paper_snr_config_is_the_turbulent_scenarios_at_four_snrs():
         by_run.setdefault((job.internal_setting, job.severity_percent, job.health), []).append(job)
     for variants in by_run.values():
         assert len(variants) == 4
-        assert len({j.wind_seed for j in variants}) == 1      # one physical run ...
-        assert len({j.noise_seed for j in variants}) == 4     # ... seen through four noises
+        assert len({j.wind_seed for j in variants}) == 1  # one physical run ...
+        assert len({j.noise_seed for j in variants}) == 4  # ... seen through four noises
         assert {j.labels()["snr_db"] for j in variants} == {"30.0", "20.0", "10.0", "0.0"}
 
 
@@ -128,7 +129,9 @@ def test_snr_variants_carry_noise_of_the_stated_power(tmp_path):
     manifest = simulate_dataset(noisy_cfg, noisy_raw, tmp_path / "noisy", jobs=1)
     assert len(manifest["recordings"]) == 2 * 2
     for health in ("healthy", "cracked"):
-        clean = read_recording(tmp_path / "clean" / f"first-sev13-steady-r0-{health}.mcap").signals["acceleration"].samples
+        clean = (
+            read_recording(tmp_path / "clean" / f"first-sev13-steady-r0-{health}.mcap").signals["acceleration"].samples
+        )
         for snr in (20, 0):
             rec = read_recording(tmp_path / "noisy" / f"first-sev13-steady-snr{snr}-r0-{health}.mcap")
             assert rec.metadata["gearcm.labels"]["snr_db"] == f"{float(snr)}"

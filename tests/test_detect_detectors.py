@@ -169,7 +169,9 @@ def test_explanations_are_exact_additive_decompositions():
         assert np.allclose(first["value"], frame.loc[0, first["feature"]].to_numpy())
 
 
-@pytest.mark.parametrize("name", ["logistic", "random_forest", "svm", "one_class_svm", "mahalanobis", "lof", "threshold"])
+@pytest.mark.parametrize(
+    "name", ["logistic", "random_forest", "svm", "one_class_svm", "mahalanobis", "lof", "threshold"]
+)
 def test_explanations_name_the_feature_that_carries_the_damage(name):
     rng = np.random.default_rng(8)
     X, y, g = _clustered(rng, 10, 10, p=6, shift=8.0, informative=[2])

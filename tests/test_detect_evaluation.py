@@ -156,7 +156,9 @@ def test_protocols_need_their_labels(paper):
 def separable() -> pd.DataFrame:
     informative = tuple(f"{m}.{lv}.signal" for m in METHODS for lv in ("1", "2"))
     noise = tuple((m, 2) for m in ("mrdmd", "wavelet", "fourier", "tsa", "emd"))
-    return synthetic_features(SyntheticParams(effect=10.0, informative=informative, noise_features=noise, recording_sd=0.3))
+    return synthetic_features(
+        SyntheticParams(effect=10.0, informative=informative, noise_features=noise, recording_sd=0.3)
+    )
 
 
 @pytest.mark.slow
@@ -182,7 +184,11 @@ def test_separable_data_gives_auc_one_for_every_detector_and_protocol(separable)
 def test_isolation_forest_separates_a_shift_in_all_its_features():
     # (the forest cannot see a shift confined to one feature among irrelevant ones: its
     # scores saturate at the edge of the training data; see its docstring)
-    f = synthetic_features(SyntheticParams(effect=10.0, informative=("gcm.tsa.a", "gcm.tsa.b", "gcm.tsa.c"), noise_features=(), recording_sd=0.3))
+    f = synthetic_features(
+        SyntheticParams(
+            effect=10.0, informative=("gcm.tsa.a", "gcm.tsa.b", "gcm.tsa.c"), noise_features=(), recording_sd=0.3
+        )
+    )
     r = evaluate(f, [ALL[3]], ["tsa"], PROTOCOLS, n_boot=50)
     auc = r.metrics[(r.metrics["metric"] == "roc_auc") & (r.metrics["fold"] == "all")]
     assert (auc["value"] >= 0.98).all(), auc
@@ -258,22 +264,41 @@ def test_detection_against_sensor_snr():
     both = pd.concat([clean, noisy], ignore_index=True)
     # the two SNR versions of a recording are one physical recording
     g = physical_groups(both)
-    assert np.array_equal(g[: len(clean)], g[len(clean):])
+    assert np.array_equal(g[: len(clean)], g[len(clean) :])
     r = evaluate(both, ["threshold", "logistic"], ["tsa"], ["grouped_cv"], n_boot=100)
     by = metric_by(r.scores, "label.snr_db").set_index(["detector", "level", "metric"])
     assert set(by.index.get_level_values("level")) == {"30", "0"}
     for det in ("threshold", "logistic"):
         assert by.loc[(det, "30", "roc_auc"), "value"] > by.loc[(det, "0", "roc_auc"), "ci_high"] - 1e-9
     # or one frame per SNR
-    each = evaluate_by_frame({30: clean, 0: noisy}, key="label.snr_db", detectors=["threshold"], feature_sets=["tsa"], protocols=["grouped_cv"], n_boot=20)
+    each = evaluate_by_frame(
+        {30: clean, 0: noisy},
+        key="label.snr_db",
+        detectors=["threshold"],
+        feature_sets=["tsa"],
+        protocols=["grouped_cv"],
+        n_boot=20,
+    )
     assert set(each.metrics["label.snr_db"]) == {30, 0} and set(each.per_scenario["label.snr_db"]) == {30, 0}
 
 
 def test_result_tables_are_tidy_and_aggregate_to_recordings(paper):
     r = evaluate(paper, ["threshold", "logistic"], ["tsa", "emd"], ["leave_one_wind_out"], n_boot=20)
     m = r.metrics
-    assert list(m.columns) == ["detector", "feature_set", "protocol", "fold", "metric", "value", "ci_low", "ci_high",
-                               "n_test_windows", "n_test_groups", "n_boot_valid", "reason"]
+    assert list(m.columns) == [
+        "detector",
+        "feature_set",
+        "protocol",
+        "fold",
+        "metric",
+        "value",
+        "ci_low",
+        "ci_high",
+        "n_test_windows",
+        "n_test_groups",
+        "n_boot_valid",
+        "reason",
+    ]
     assert set(m.fold) == {"all", "test_wind=steady", "test_wind=turbulent"}
     all_rows = m[(m.fold == "all") & (m.metric == "roc_auc")]
     assert (all_rows.n_test_windows == 144).all() and (all_rows.n_test_groups == 24).all()
@@ -303,4 +328,7 @@ def test_detect_is_a_pure_library():
             assert not names & {"pipelines", "matplotlib", "pathlib", "os", "io"}, (path.name, names)
             if isinstance(node, ast.Call) and isinstance(node.func, (ast.Name, ast.Attribute)):
                 name = node.func.id if isinstance(node.func, ast.Name) else node.func.attr
-                assert name not in {"open", "to_parquet", "to_csv", "read_csv", "read_parquet", "savez", "save"}, (path.name, name)
+                assert name not in {"open", "to_parquet", "to_csv", "read_csv", "read_parquet", "savez", "save"}, (
+                    path.name,
+                    name,
+                )

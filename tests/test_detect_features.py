@@ -41,7 +41,9 @@ def test_feature_sets_are_the_columns_of_each_method_in_table_order():
     assert sets["tsa"] == ["gcm.tsa.fm0"]  # the gcm.* indicators
     assert sets["mrdmd"] == ["mrdmd.residual.rms"]
     # ids, labels and scenario parameters are never features
-    assert not any(c.startswith(("label.", "param.")) or c in ("recording_id", "window") for c in feature_columns(_table()))
+    assert not any(
+        c.startswith(("label.", "param.")) or c in ("recording_id", "window") for c in feature_columns(_table())
+    )
     assert feature_sets(_table().drop(columns=["emd.1.kurtosis"]))["emd"] == []
 
 
@@ -144,10 +146,22 @@ def test_a_set_narrowed_to_level_features_keeps_only_those_columns():
 
     from gearcm.detect.features import resolve_feature_set
 
-    frame = pd.DataFrame(columns=["recording_id", "mrdmd.1.energy", "mrdmd.1.sideband_amplitude",
-                                  "mrdmd.residual.sideband_amplitude", "mrdmd.2.damage_index",
-                                  "wavelet.1.sideband_amplitude"])
+    frame = pd.DataFrame(
+        columns=[
+            "recording_id",
+            "mrdmd.1.energy",
+            "mrdmd.1.sideband_amplitude",
+            "mrdmd.residual.sideband_amplitude",
+            "mrdmd.2.damage_index",
+            "wavelet.1.sideband_amplitude",
+        ]
+    )
     assert resolve_feature_set(frame, "mrdmd:sideband_amplitude,damage_index") == [
-        "mrdmd.1.sideband_amplitude", "mrdmd.residual.sideband_amplitude", "mrdmd.2.damage_index"]
+        "mrdmd.1.sideband_amplitude",
+        "mrdmd.residual.sideband_amplitude",
+        "mrdmd.2.damage_index",
+    ]
     assert resolve_feature_set(frame, "mrdmd:energy+wavelet:sideband_amplitude") == [
-        "mrdmd.1.energy", "wavelet.1.sideband_amplitude"]
+        "mrdmd.1.energy",
+        "wavelet.1.sideband_amplitude",
+    ]

@@ -132,7 +132,9 @@ def test_cluster_bootstrap_intervals_cover_the_truth():
     reps = 200
     for rep in range(reps):
         s = mu * y + np.repeat(rng.normal(0, su, 2 * n_groups), windows) + rng.normal(0, se, y.size)
-        table = metric_table(y, s, (s > t).astype(int), groups, BootstrapParams(n_boot=400, seed=rep)).set_index("metric")
+        table = metric_table(y, s, (s > t).astype(int), groups, BootstrapParams(n_boot=400, seed=rep)).set_index(
+            "metric"
+        )
         for name, value in truth.items():
             hits[name] += table.loc[name, "ci_low"] <= value <= table.loc[name, "ci_high"]
     for name, count in hits.items():

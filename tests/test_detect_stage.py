@@ -81,7 +81,13 @@ def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detect
 
 def test_threshold_detector_uses_the_configured_feature(tmp_path, table):
     model = tmp_path / "t.joblib"
-    summary = train_model(table, DetectSection(threshold_feature="wavelet.3.damage_index"), model, detector="threshold", feature_set="wavelet")
+    summary = train_model(
+        table,
+        DetectSection(threshold_feature="wavelet.3.damage_index"),
+        model,
+        detector="threshold",
+        feature_set="wavelet",
+    )
     assert summary["training"]["threshold_feature"] == "wavelet.3.damage_index"
     assert summary["detector_params"]["false_alarm_rate"] == 0.05
 
@@ -141,13 +147,27 @@ def test_evaluate_features_lists_protocols_the_table_cannot_support(tmp_path, sy
 
 def run(*args):
     result = CliRunner().invoke(app, [str(a) for a in args])
-    return result, result.output + (result.stderr if hasattr(result, "stderr") and result.stderr_bytes is not None else "")
+    return result, result.output + (
+        result.stderr if hasattr(result, "stderr") and result.stderr_bytes is not None else ""
+    )
 
 
 def test_cli_train_and_apply(tmp_path, table):
     config = write_config(tmp_path, "[detect]\nfalse_alarm_rate = 0.1\n")
     model = tmp_path / "m.joblib"
-    result, out = run("detect", "train", table, "--config", config, "--out", model, "--detector", "threshold", "--feature-set", "wavelet")
+    result, out = run(
+        "detect",
+        "train",
+        table,
+        "--config",
+        config,
+        "--out",
+        model,
+        "--detector",
+        "threshold",
+        "--feature-set",
+        "wavelet",
+    )
     assert result.exit_code == 0, out
     assert "threshold on wavelet" in out
     result, out = run("detect", "apply", model, table, "--json")
@@ -180,8 +200,17 @@ def test_cli_missing_model_and_bad_config(tmp_path, table):
     config = write_config(tmp_path, "[detect]\nn_boot = 'many'\n")
     result, out = run("detect", "train", table, "--config", config, "--out", tmp_path / "m.joblib")
     assert result.exit_code == 2 and "detect.n_boot" in out and "Traceback" not in out
-    result, out = run("detect", "train", table, "--config", write_config(tmp_path, ""), "--out", tmp_path / "m.joblib",
-                      "--detector", "bogus")
+    result, out = run(
+        "detect",
+        "train",
+        table,
+        "--config",
+        write_config(tmp_path, ""),
+        "--out",
+        tmp_path / "m.joblib",
+        "--detector",
+        "bogus",
+    )
     assert result.exit_code == 2 and "unknown detector 'bogus'" in out
 
 

@@ -7,7 +7,6 @@ import importlib
 
 import numpy as np
 import pytest
-
 from package_tree import source_modules
 
 MODULES = sorted(name for name in source_modules() if not name.endswith("__main__"))

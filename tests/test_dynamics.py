@@ -30,7 +30,9 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "impact-paper.toml"
 
 def test_poincare_points_take_the_end_of_each_period():
     samples = np.arange(1, 41, dtype=float)  # t_k = k, period 4
-    np.testing.assert_array_equal(poincare_points(samples, 4, transient_periods=2), [12.0, 16.0, 20.0, 24.0, 28.0, 32.0, 36.0, 40.0])
+    np.testing.assert_array_equal(
+        poincare_points(samples, 4, transient_periods=2), [12.0, 16.0, 20.0, 24.0, 28.0, 32.0, 36.0, 40.0]
+    )
 
 
 def test_period_of_a_poincare_set():
@@ -80,9 +82,18 @@ def test_start_up_statistics_from_an_event_log():
 
 def _small_config() -> dict:
     data = tomllib.loads(CONFIG.read_text())
-    data["dynamics"].update(speeds_rpm=[1000.0, 30000.0], sweep_min_rpm=20000.0, sweep_max_rpm=32000.0, sweep_count=4,
-                            transient_mesh_periods=200, kept_mesh_periods=40, lyapunov_mesh_periods=60,
-                            spectrum_mesh_periods=16, startup_mesh_periods=20, waterfall_count=2)
+    data["dynamics"].update(
+        speeds_rpm=[1000.0, 30000.0],
+        sweep_min_rpm=20000.0,
+        sweep_max_rpm=32000.0,
+        sweep_count=4,
+        transient_mesh_periods=200,
+        kept_mesh_periods=40,
+        lyapunov_mesh_periods=60,
+        spectrum_mesh_periods=16,
+        startup_mesh_periods=20,
+        waterfall_count=2,
+    )
     data["dynamics"]["load_study"].update(drive_torques=[400.0, 600.0], drive_fluctuations=[4.0])
     return data
 
@@ -108,8 +119,15 @@ def test_run_dynamics_writes_figures_and_a_regime_table(tmp_path):
 
     calls = []
     summary = run_dynamics(_small_config(), tmp_path, progress=lambda d, t, n: calls.append((d, t)))
-    for name in ("time_histories.png", "phase_portraits.png", "poincare_sections.png", "spectra.png",
-                 "bifurcation.png", "waterfall.png", "load_study.png"):
+    for name in (
+        "time_histories.png",
+        "phase_portraits.png",
+        "poincare_sections.png",
+        "spectra.png",
+        "bifurcation.png",
+        "waterfall.png",
+        "load_study.png",
+    ):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     on_disk = json.loads((tmp_path / "dynamics.json").read_text())
     assert on_disk == json.loads(json.dumps(summary))
@@ -140,7 +158,10 @@ def test_shipped_load_study_drive_torque_shortens_the_start_up_more_than_its_flu
         train = config.impact_train(shaft_speed_rpm=7200.0, load_fluctuation=4.0, **loads)
         return start_up_over_phases(train, dyn, periods, 8)[0]
 
-    light, heavy = start_up(drive_torque=400.0, drive_fluctuation=4.0), start_up(drive_torque=1000.0, drive_fluctuation=4.0)
+    light, heavy = (
+        start_up(drive_torque=400.0, drive_fluctuation=4.0),
+        start_up(drive_torque=1000.0, drive_fluctuation=4.0),
+    )
     fluctuating = start_up(drive_torque=400.0, drive_fluctuation=40.0)
     assert light["stable_phases"] == heavy["stable_phases"] == fluctuating["stable_phases"] == 8
     assert heavy["max_penetration_m"] > light["max_penetration_m"]

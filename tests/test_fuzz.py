@@ -10,9 +10,9 @@ one of the project's errors naming the file or field; anything else is a failure
 from __future__ import annotations
 
 import pytest
+from fuzz_inputs import TARGETS, importer_readers, target_strategy
 from hypothesis import HealthCheck, given, settings
 
-from fuzz_inputs import TARGETS, importer_readers, target_strategy
 from gearcm.pipelines.config import parse_config
 from gearcm.pipelines.errors import ConfigError
 

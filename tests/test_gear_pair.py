@@ -306,7 +306,11 @@ def test_fast_harmonic_sums_match_direct_cosines():
     irregular = np.sort(np.random.default_rng(0).uniform(0, 100, 50))
     np.testing.assert_allclose(
         mesh_stiffness(groups, irregular),
-        1 - sum(k * np.cos(j * omega * irregular + p) for j, (k, p) in
-                enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases, strict=True), 1)),
-        rtol=0, atol=1e-14,
+        1
+        - sum(
+            k * np.cos(j * omega * irregular + p)
+            for j, (k, p) in enumerate(zip(groups.stiffness_harmonics, groups.stiffness_phases, strict=True), 1)
+        ),
+        rtol=0,
+        atol=1e-14,
     )

@@ -13,7 +13,7 @@ import sqlite3
 import subprocess
 import tempfile
 import uuid
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,21 @@ from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 from gearcm.pipelines.cli.app import user_errors
 from gearcm.pipelines.cli.history import history_command
 from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.history import KEY, REGRESSION_EXIT_CODE, RegressionError, RunProvenance, append_evaluation, check_regressions, history_plot, open_history, previous_run, regressions, runs, trend, trend_table
+from gearcm.pipelines.history import (
+    KEY,
+    REGRESSION_EXIT_CODE,
+    RegressionError,
+    RunProvenance,
+    append_evaluation,
+    check_regressions,
+    history_plot,
+    open_history,
+    previous_run,
+    regressions,
+    runs,
+    trend,
+    trend_table,
+)
 
 DETECTORS = ["logistic", "threshold"]
 FEATURE_SETS = ["wavelet", "tsa"]
@@ -37,10 +51,14 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def metrics():
     """``EvaluationResult.metrics`` of a real small evaluation on synthetic features."""
-    frame = synthetic_features(SyntheticParams(
-        windows=2, effect=1.5, noise_features=(("wavelet", 3), ("tsa", 3)),
-        informative=("wavelet.3.kurtosis", "gcm.difference.fm4"),
-    ))
+    frame = synthetic_features(
+        SyntheticParams(
+            windows=2,
+            effect=1.5,
+            noise_features=(("wavelet", 3), ("tsa", 3)),
+            informative=("wavelet.3.kurtosis", "gcm.difference.fm4"),
+        )
+    )
     return evaluate(frame, DETECTORS, FEATURE_SETS, PROTOCOLS, n_boot=20).metrics
 
 
@@ -49,15 +67,25 @@ def pooled(metrics):
 
 
 def provenance(config_name="nightly", **fields) -> dict:
-    return {"config_name": config_name, "config_hash": "c" * 64, "dataset_hash": "d" * 64,
-            "features_hash": "f" * 64, **fields}
+    return {
+        "config_name": config_name,
+        "config_hash": "c" * 64,
+        "dataset_hash": "d" * 64,
+        "features_hash": "f" * 64,
+        **fields,
+    }
 
 
 def changed(metrics, detector, feature_set, protocol, metric, value):
     """A copy of metrics with the pooled value of one key replaced."""
     out = metrics.copy()
-    where = ((out["detector"] == detector) & (out["feature_set"] == feature_set) & (out["protocol"] == protocol)
-             & (out["metric"] == metric) & (out["fold"] == "all"))
+    where = (
+        (out["detector"] == detector)
+        & (out["feature_set"] == feature_set)
+        & (out["protocol"] == protocol)
+        & (out["metric"] == metric)
+        & (out["fold"] == "all")
+    )
     assert where.sum() == 1
     out.loc[where, "value"] = value
     return out
@@ -158,13 +186,14 @@ def _new_database(server) -> str:
     import psycopg
 
     name = f"history_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(host=server["host"], port=server["port"], user=server["user"], dbname="postgres",
-                         autocommit=True) as connection:
+    with psycopg.connect(
+        host=server["host"], port=server["port"], user=server["user"], dbname="postgres", autocommit=True
+    ) as connection:
         connection.execute(f'CREATE DATABASE "{name}"')
     return f"postgresql+psycopg://{server['user']}@/{name}?host={server['host']}&port={server['port']}"
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
 def db(request, tmp_path) -> str:
     """A --db value of a database that does not hold a history yet: a SQLite file in a
     directory that does not exist yet, or an empty database on the PostgreSQL server."""
@@ -183,23 +212,30 @@ def sqlite_db(tmp_path) -> str:
 
 def test_round_trip_stores_one_row_per_detector_feature_set_protocol_metric(db, metrics):
     with open_history(db) as history:
-        run_id = append_evaluation(history, result_metrics=metrics,
-                                   provenance=provenance(details={"n_boot": 20, "config_path": "configs/x.toml"}))
+        run_id = append_evaluation(
+            history,
+            result_metrics=metrics,
+            provenance=provenance(details={"n_boot": 20, "config_path": "configs/x.toml"}),
+        )
     with open_history(db, create=False) as history:
         rows = stored(history, run_id)
         listed = runs(history)
     expected = pooled(metrics)
-    assert len(rows) == len(expected) == len(DETECTORS) * len(FEATURE_SETS) * len(PROTOCOLS) * expected["metric"].nunique()
+    assert (
+        len(rows) == len(expected) == len(DETECTORS) * len(FEATURE_SETS) * len(PROTOCOLS) * expected["metric"].nunique()
+    )
     assert not rows.duplicated(list(KEY)).any()
     both = expected.merge(rows, on=list(KEY), suffixes=("_in", "_out"), validate="one_to_one")
     for column in ("value", "ci_low", "ci_high"):
-        np.testing.assert_allclose(both[f"{column}_out"].astype(float), both[f"{column}_in"].astype(float), equal_nan=True)
+        np.testing.assert_allclose(
+            both[f"{column}_out"].astype(float), both[f"{column}_in"].astype(float), equal_nan=True
+        )
     assert (both["n_test_groups_out"] == both["n_test_groups_in"]).all()
     run = listed.set_index("run_id").loc[run_id]
     assert (run["config_name"], run["dataset_hash"], run["n_metrics"]) == ("nightly", "d" * 64, len(expected))
     assert run["code_version"] and run["host"]
     assert run["git_commit"] is None or len(run["git_commit"]) == 40
-    assert datetime.fromisoformat(run["timestamp"]).utcoffset() == timezone.utc.utcoffset(None)
+    assert datetime.fromisoformat(run["timestamp"]).utcoffset() == UTC.utcoffset(None)
     assert '"n_boot": 20' in run["details"]
 
 
@@ -233,8 +269,9 @@ def _append_runs(db, writer, n_runs, metrics, start, results):
         with open_history(db) as history:
             for i in range(n_runs):
                 tag = f"writer{writer}-run{i}"
-                append_evaluation(history, result_metrics=metrics.assign(reason=tag),
-                                  provenance=provenance(config_hash=tag))
+                append_evaluation(
+                    history, result_metrics=metrics.assign(reason=tag), provenance=provenance(config_hash=tag)
+                )
         results.put((writer, "ok"))
     except BaseException as error:  # reported to the parent, which fails the test
         results.put((writer, f"{type(error).__name__}: {error}"))
@@ -244,8 +281,9 @@ def test_concurrent_appends_all_land_without_interleaving(db, metrics):
     writers, n_runs = 4, 3
     context = multiprocessing.get_context("fork")
     start, results = context.Barrier(writers), context.Queue()
-    processes = [context.Process(target=_append_runs, args=(db, w, n_runs, metrics, start, results))
-                 for w in range(writers)]
+    processes = [
+        context.Process(target=_append_runs, args=(db, w, n_runs, metrics, start, results)) for w in range(writers)
+    ]
     for process in processes:
         process.start()
     outcomes = dict(results.get(timeout=180) for _ in processes)
@@ -279,7 +317,11 @@ def _key(metrics, metric, lowest=0.2, highest=0.8):
 
 
 def test_regressions_find_the_constructed_drops_only(sqlite_db, metrics):
-    auc_key, far_key, recall_key = _key(metrics, "roc_auc", 0.2, 1.0), _key(metrics, "false_alarm_rate", 0.0, 0.8), _key(metrics, "recall", 0.2, 1.0)
+    auc_key, far_key, recall_key = (
+        _key(metrics, "roc_auc", 0.2, 1.0),
+        _key(metrics, "false_alarm_rate", 0.0, 0.8),
+        _key(metrics, "recall", 0.2, 1.0),
+    )
     auc = pooled_value(metrics, *auc_key, "roc_auc")
     far = pooled_value(metrics, *far_key, "false_alarm_rate")
     recall = pooled_value(metrics, *recall_key, "recall")
@@ -294,7 +336,8 @@ def test_regressions_find_the_constructed_drops_only(sqlite_db, metrics):
         dropped = append_evaluation(history, result_metrics=worse, provenance=provenance())
         found = regressions(history, dropped, 0.02)
         assert [(r.detector, r.feature_set, r.protocol, r.metric) for r in found] == sorted(
-            [(*auc_key, "roc_auc"), (*far_key, "false_alarm_rate")])
+            [(*auc_key, "roc_auc"), (*far_key, "false_alarm_rate")]
+        )
         by_metric = {r.metric: r for r in found}
         assert by_metric["roc_auc"].value == pytest.approx(auc - 0.1)
         assert by_metric["roc_auc"].previous_value == pytest.approx(auc)
@@ -315,19 +358,33 @@ def test_regressions_find_the_constructed_drops_only(sqlite_db, metrics):
 def test_regressions_compare_with_the_previous_run_of_the_same_config_and_key(sqlite_db, metrics):
     key = _key(metrics, "roc_auc", 0.3, 1.0)
     auc = pooled_value(metrics, *key, "roc_auc")
-    without_key = metrics[~((metrics["detector"] == key[0]) & (metrics["feature_set"] == key[1])
-                            & (metrics["protocol"] == key[2]) & (metrics["metric"] == "roc_auc"))]
+    without_key = metrics[
+        ~(
+            (metrics["detector"] == key[0])
+            & (metrics["feature_set"] == key[1])
+            & (metrics["protocol"] == key[2])
+            & (metrics["metric"] == "roc_auc")
+        )
+    ]
     with open_history(sqlite_db) as history:
         first = append_evaluation(history, result_metrics=metrics, provenance=provenance())
-        append_evaluation(history, result_metrics=changed(metrics, *key, "roc_auc", 0.0), provenance=provenance("other"))
+        append_evaluation(
+            history, result_metrics=changed(metrics, *key, "roc_auc", 0.0), provenance=provenance("other")
+        )
         gap = append_evaluation(history, result_metrics=without_key, provenance=provenance())
-        lower = append_evaluation(history, result_metrics=changed(metrics, *key, "roc_auc", auc - 0.2), provenance=provenance())
+        lower = append_evaluation(
+            history, result_metrics=changed(metrics, *key, "roc_auc", auc - 0.2), provenance=provenance()
+        )
         assert previous_run(history, lower) == gap and previous_run(history, first) is None
         assert regressions(history, gap, 0.02) == []  # a key that is gone is not a regression
         found = regressions(history, lower, 0.02)
         # against run `first`: the "other" config's 0.0 and the key-less run `gap` are skipped
-        assert [(r.metric, r.previous_run_id, r.previous_value) for r in found] == [("roc_auc", first, pytest.approx(auc))]
-        undefined = append_evaluation(history, result_metrics=changed(metrics, *key, "roc_auc", np.nan), provenance=provenance())
+        assert [(r.metric, r.previous_run_id, r.previous_value) for r in found] == [
+            ("roc_auc", first, pytest.approx(auc))
+        ]
+        undefined = append_evaluation(
+            history, result_metrics=changed(metrics, *key, "roc_auc", np.nan), provenance=provenance()
+        )
         found = regressions(history, undefined, 0.02)
         assert [(r.metric, r.value, r.previous_run_id) for r in found] == [("roc_auc", None, lower)]
 
@@ -338,8 +395,12 @@ def test_regressions_compare_with_the_previous_run_of_the_same_config_and_key(sq
 def _three_runs(db, metrics, key):
     auc = pooled_value(metrics, *key, "roc_auc")
     with open_history(db) as history:
-        ids = [append_evaluation(history, result_metrics=changed(metrics, *key, "roc_auc", auc - step), provenance=provenance())
-               for step in (0.0, 0.05, 0.1)]
+        ids = [
+            append_evaluation(
+                history, result_metrics=changed(metrics, *key, "roc_auc", auc - step), provenance=provenance()
+            )
+            for step in (0.0, 0.05, 0.1)
+        ]
         append_evaluation(history, result_metrics=metrics, provenance=provenance("other"))
     return ids, auc
 
@@ -395,7 +456,7 @@ def test_history_command_prints_the_trend_and_writes_the_plot(sqlite_db, metrics
     result = CliRunner().invoke(_cli(), ["history", "--db", sqlite_db, "--config-name", "nightly", "--plot", str(plot)])
     assert result.exit_code == 0, result.output
     assert all(f"#{i}" in result.output for i in ids)
-    line = next(l for l in result.output.splitlines() if l.split()[1:4] == list(key))
+    line = next(row for row in result.output.splitlines() if row.split()[1:4] == list(key))
     assert line.split()[-1] == "-0.050"
     assert plot.read_bytes().startswith(PNG_MAGIC)
     result = CliRunner().invoke(_cli(), ["history", "--db", sqlite_db, "--metric", "nonsense", "--no-plot"])
@@ -408,13 +469,16 @@ def test_history_command_prints_the_trend_and_writes_the_plot(sqlite_db, metrics
 # --------------------------------------------------------------------------- bad --db values
 
 
-@pytest.mark.parametrize("value, message", [
-    ("mysql://user@host/db", "unsupported database"),
-    ("postgresql+nosuchdriver://user@host/db", "driver is not available"),
-    ("sqlite://", "in-memory"),
-    ("not a url://x", "not a valid database URL"),
-    ("", "empty"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("mysql://user@host/db", "unsupported database"),
+        ("postgresql+nosuchdriver://user@host/db", "driver is not available"),
+        ("sqlite://", "in-memory"),
+        ("not a url://x", "not a valid database URL"),
+        ("", "empty"),
+    ],
+)
 def test_bad_db_values_are_config_errors_naming_the_value(value, message):
     with pytest.raises(ConfigError, match=message) as raised:
         open_history(value)

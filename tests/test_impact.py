@@ -47,6 +47,7 @@ def test_impact_law_conserves_momentum_and_loses_one_minus_e_squared():
         w2 = v4 + after[2]
         assert math.isclose(m1 * w1 + m2 * w2, m1 * v1 + m2 * v2, rel_tol=1e-12, abs_tol=1e-12)
         assert math.isclose(w1 - w2, -e * (v1 - v2), rel_tol=1e-12, abs_tol=1e-12)
+
         def kinetic(a, b, v3=v3, v4=v4):
             return 0.5 * (m1 * a**2 + m2 * b**2 + m3 * v3**2 + m4 * v4**2)
 
@@ -58,12 +59,26 @@ def test_impact_law_conserves_momentum_and_loses_one_minus_e_squared():
 def _free_pair(**overrides) -> ImpactTrain:
     """Two gears on (almost) massless-free shafts: the gear pair alone, no loads."""
     fields = dict(
-        inertia_drive=1.0, inertia_gear1=4e-4, inertia_gear2=6e-4, inertia_load=1.0,
-        base_radius_gear1=0.025, base_radius_gear2=0.03, teeth_gear1=18, teeth_gear2=22,
-        mesh_stiffness_mean=1e9, mesh_stiffness_amplitude=0.0, shaft_stiffness_drive=1e-3,
-        shaft_stiffness_load=1e-3, damping_ratio_mesh=0.0, damping_ratio_drive_shaft=0.0,
-        damping_ratio_load_shaft=0.0, backlash=100e-6, shaft_speed_rpm=3000.0, drive_torque=0.0,
-        load_torque=0.0, restitution=0.56,
+        inertia_drive=1.0,
+        inertia_gear1=4e-4,
+        inertia_gear2=6e-4,
+        inertia_load=1.0,
+        base_radius_gear1=0.025,
+        base_radius_gear2=0.03,
+        teeth_gear1=18,
+        teeth_gear2=22,
+        mesh_stiffness_mean=1e9,
+        mesh_stiffness_amplitude=0.0,
+        shaft_stiffness_drive=1e-3,
+        shaft_stiffness_load=1e-3,
+        damping_ratio_mesh=0.0,
+        damping_ratio_drive_shaft=0.0,
+        damping_ratio_load_shaft=0.0,
+        backlash=100e-6,
+        shaft_speed_rpm=3000.0,
+        drive_torque=0.0,
+        load_torque=0.0,
+        restitution=0.56,
     )
     fields.update(overrides)
     return ImpactTrain(**fields)
@@ -139,8 +154,15 @@ def _absolute_rhs(train: ImpactTrain):
 
 
 def test_without_contact_loss_the_model_is_the_smooth_linear_train(paper):
-    train = replace(paper, backlash=0.0, shaft_speed_rpm=6000.0, mesh_stiffness_amplitude=0.05 * paper.mesh_stiffness_mean,
-                    drive_fluctuation=20.0, load_fluctuation=10.0, load_torque=380.0)
+    train = replace(
+        paper,
+        backlash=0.0,
+        shaft_speed_rpm=6000.0,
+        mesh_stiffness_amplitude=0.05 * paper.mesh_stiffness_mean,
+        drive_fluctuation=20.0,
+        load_fluctuation=10.0,
+        load_torque=380.0,
+    )
     y0 = static_state(train)
     y0[3] += 0.02  # a kick: the transient is part of the comparison
     step, n = impact_grid(train, steps_per_natural_period=64)
@@ -150,8 +172,7 @@ def test_without_contact_loss_the_model_is_the_smooth_linear_train(paper):
     x1, x2 = 0.0, -y0[2]  # absolute positions with x1 = 0 at t = 0
     v1, v2 = 0.0, -y0[3]
     s0 = [x1, x2, x1 + y0[0], x2 - y0[4], v1, v2, v1 + y0[1], v2 - y0[5]]
-    ref = solve_ivp(_absolute_rhs(train), (0, r.times[-1]), s0, method="DOP853", t_eval=r.times, rtol=1e-11,
-                    atol=1e-15)
+    ref = solve_ivp(_absolute_rhs(train), (0, r.times[-1]), s0, method="DOP853", t_eval=r.times, rtol=1e-11, atol=1e-15)
     z_ref = ref.y[0] - ref.y[1]
     amplitude = np.ptp(z_ref)
     assert np.max(np.abs(r.z - z_ref)) < 1e-5 * amplitude
@@ -170,8 +191,9 @@ def test_parallel_sweep_reproduces_each_speed_run_alone(paper):
     for i, rpm in enumerate(speeds):
         train = paper.with_speed(rpm)
         step, n = impact_grid(train)
-        r = simulate_impact_train(train, TimeGrid(step=step, n_samples=periods * n), store_start=(periods - kept + 1) * n,
-                                  store_stride=n)
+        r = simulate_impact_train(
+            train, TimeGrid(step=step, n_samples=periods * n), store_start=(periods - kept + 1) * n, store_stride=n
+        )
         scale = train.half_backlash * np.array([1.0, train.natural_frequencies()[-1]])
         assert np.max(np.abs(r.states[:, 2:4] - pts[i]) / scale) < 1e-9
         assert np.array_equal(r.modes, modes[i]) and r.n_impacts == impacts[i]
@@ -213,8 +235,12 @@ def test_lyapunov_exponent_is_positive_in_the_impacting_resonance(paper):
 
 def test_sensor_record_is_finite_deterministic_and_the_crack_acts_only_after_its_window(paper):
     train = paper.with_speed(6000)
-    kwargs = dict(revolutions=3, transient_revolutions=0.0, sample_rate=200_000.0,
-                  outputs=("acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho"))
+    kwargs = dict(
+        revolutions=3,
+        transient_revolutions=0.0,
+        sample_rate=200_000.0,
+        outputs=("acceleration", "torque", "mesh_stiffness", "shaft_angle", "tacho"),
+    )
     healthy = impact_sensor_record(train, **kwargs)
     again = impact_sensor_record(train, **kwargs)
     crack = ToothCrack(0.13, angle_deg=90.0)
@@ -243,8 +269,15 @@ def test_turbulent_torque_series_enters_the_drive_torque(paper):
     train = paper.with_speed(6000)
     t = np.linspace(0.0, 10.0, 201)
     torque = 40_000 + 4_000 * np.sin(2 * np.pi * 0.3 * t)
-    rec = impact_sensor_record(train, revolutions=2, transient_revolutions=0.0, torque_time=t, torque=torque,
-                               timing="workflow", outputs=("torque", "acceleration"))
+    rec = impact_sensor_record(
+        train,
+        revolutions=2,
+        transient_revolutions=0.0,
+        torque_time=t,
+        torque=torque,
+        timing="workflow",
+        outputs=("torque", "acceleration"),
+    )
     drive = rec.channels["torque"]
     # Stretched over the run, the series' relative fluctuation (+-10 %) is applied to F1.
     assert abs(drive.max() - 1.1 * train.drive_torque) < 0.01 * train.drive_torque
@@ -267,5 +300,5 @@ def test_a_run_continued_inside_a_chatter_tail_finishes_the_tail(paper):
     assert abs(first.final_mode) == 2 and first.final_stuck_end > first.times[-1]
     rest = simulate_impact_train(train, TimeGrid(step=step, n_samples=total - split), continue_from=first)
     scale = train.half_backlash * np.array([1.0, train.natural_frequencies()[-1]])
-    assert np.array_equal(rest.modes[:n], whole.modes[split:split + n])
-    assert np.max(np.abs(rest.states[:n, 2:4] - whole.states[split:split + n, 2:4]) / scale) < 1e-9
+    assert np.array_equal(rest.modes[:n], whole.modes[split : split + n])
+    assert np.max(np.abs(rest.states[:n, 2:4] - whole.states[split : split + n, 2:4]) / scale) < 1e-9

@@ -11,8 +11,8 @@ burst once per revolution (higher kurtosis, impulsive wavelet levels).
 from __future__ import annotations
 
 import hashlib
-import re
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,16 +24,16 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from scipy.io import wavfile
 from typer.testing import CliRunner
 
-from gearcm.pipelines.config import DetectSection, FeaturesSection, WindowsSection
-from gearcm.pipelines.stages.detect import apply_model, evaluate_features, train_model
-from gearcm.pipelines.errors import ConfigError, DataError
-from gearcm.pipelines.stages.features import extract_features
-from gearcm.pipelines.formats.tables import read_features
 from gearcm.pipelines.cli.importing import import_command
-from gearcm.pipelines.formats.recordings import ImportOptions
-from gearcm.pipelines.stages.importing import ImportFailures, import_dataset
-from gearcm.pipelines.formats.mcap import read_recording
 from gearcm.pipelines.common import sha256_file
+from gearcm.pipelines.config import DetectSection, FeaturesSection, WindowsSection
+from gearcm.pipelines.errors import ConfigError, DataError
+from gearcm.pipelines.formats.mcap import read_recording
+from gearcm.pipelines.formats.recordings import ImportOptions
+from gearcm.pipelines.formats.tables import read_features
+from gearcm.pipelines.stages.detect import apply_model, evaluate_features, train_model
+from gearcm.pipelines.stages.features import extract_features
+from gearcm.pipelines.stages.importing import ImportFailures, import_dataset
 
 FS = 5000.0  # Hz
 RPM = 1500.0  # shaft 25 Hz
@@ -120,7 +120,7 @@ def write_imu_bag(path: Path, x: np.ndarray, axis: str = "z", stamps_ns: np.ndar
         writer = Ros2Writer(fh)
         schema = writer.register_msgdef("sensor_msgs/msg/Imu", IMU_MSGDEF)
         zero = [0.0] * 9
-        for i, (value, stamp) in enumerate(zip(x, stamps_ns)):
+        for i, (value, stamp) in enumerate(zip(x, stamps_ns, strict=True)):
             acc = {"x": 0.1, "y": -9.81, "z": 0.2}
             acc[axis] = float(value)
             message = {
@@ -142,7 +142,9 @@ def write_array_bag(path: Path, messages: list[list[float]], period_ns: int) -> 
         schema = writer.register_msgdef("std_msgs/msg/Float64MultiArray", ARRAY_MSGDEF)
         for i, data in enumerate(messages):
             layout = {"dim": [{"label": "samples", "size": len(data), "stride": len(data)}], "data_offset": 0}
-            writer.write_message("/daq/vibration", schema, {"layout": layout, "data": data}, log_time=10**9 + i * period_ns, sequence=i)
+            writer.write_message(
+                "/daq/vibration", schema, {"layout": layout, "data": data}, log_time=10**9 + i * period_ns, sequence=i
+            )
         writer.finish()
 
 
@@ -177,7 +179,13 @@ def sources(tmp_path_factory) -> dict:
         train_rows += [
             row(f"raw/run1-{health}.csv", health, scenario="bench-a", severity_percent=15 if cracked else ""),
             row(f"raw/run2-{health}.wav", health, scenario="bench-b", severity_percent=15 if cracked else ""),
-            row(f"raw/run3-{health}.mat", health, scenario="bench-c", severity_percent=15 if cracked else "", sample_rate_hz=FS),
+            row(
+                f"raw/run3-{health}.mat",
+                health,
+                scenario="bench-c",
+                severity_percent=15 if cracked else "",
+                sample_rate_hz=FS,
+            ),
         ]
     # Test bags: Imu (rate from the header stamps) and Float64MultiArray, both modes.
     signals["imu-healthy"] = gear_vibration(False, seed=40)
@@ -189,17 +197,22 @@ def sources(tmp_path_factory) -> dict:
     x = signals["element-cracked"] = gear_vibration(True, seed=43)
     write_array_bag(raw / "element-cracked.mcap", [[1.0, float(v), -1.0] for v in x], period_ns=200_000)
     index_train = write_index(root / "train.csv", train_rows)
-    index_test = write_index(root / "test.csv", [
-        row("raw/imu-healthy.mcap", "healthy"),
-        row("raw/imu-cracked.mcap", "cracked"),
-        row("raw/array-healthy.mcap", "healthy", sample_rate_hz=FS),
-    ])
+    index_test = write_index(
+        root / "test.csv",
+        [
+            row("raw/imu-healthy.mcap", "healthy"),
+            row("raw/imu-cracked.mcap", "cracked"),
+            row("raw/array-healthy.mcap", "healthy", sample_rate_hz=FS),
+        ],
+    )
     index_element = write_index(root / "element.csv", [row("raw/element-cracked.mcap", "cracked")])
     train = import_dataset(index_train, root / "train", ImportOptions(column="acc", time_column="time", variable="vib"))
     test = import_dataset(index_test, root / "test", ImportOptions(axis="z"))
     element = import_dataset(index_element, root / "element", ImportOptions(element=1))
     return {
-        "root": root, "signals": signals, "manifests": {"train": train, "test": test, "element": element},
+        "root": root,
+        "signals": signals,
+        "manifests": {"train": train, "test": test, "element": element},
         "index": {"train": index_train, "test": index_test},
     }
 
@@ -207,7 +220,10 @@ def sources(tmp_path_factory) -> dict:
 @pytest.fixture(scope="module")
 def feature_tables(sources) -> dict:
     root = sources["root"]
-    return {name: extract_features(root / name, FEATURES, root / f"features-{name}", jobs=1) for name in ("train", "test", "element")}
+    return {
+        name: extract_features(root / name, FEATURES, root / f"features-{name}", jobs=1)
+        for name in ("train", "test", "element")
+    }
 
 
 def imported(sources, dataset: str, recording_id: str):
@@ -254,12 +270,22 @@ def test_extra_index_columns_become_labels(sources):
 def test_rate_sources_are_recorded(sources):
     rate_source = {
         rid: imported(sources, ds, rid).metadata["gearcm.import"]["sample_rate_source"]
-        for ds, rid in [("train", "run1-healthy"), ("train", "run2-healthy"), ("train", "run3-healthy"),
-                        ("test", "imu-healthy"), ("test", "array-healthy"), ("element", "element-cracked")]
+        for ds, rid in [
+            ("train", "run1-healthy"),
+            ("train", "run2-healthy"),
+            ("train", "run3-healthy"),
+            ("test", "imu-healthy"),
+            ("test", "array-healthy"),
+            ("element", "element-cracked"),
+        ]
     }
     assert rate_source == {
-        "run1-healthy": "time column", "run2-healthy": "wav header", "run3-healthy": "given",
-        "imu-healthy": "header stamps", "array-healthy": "given", "element-cracked": "log times",
+        "run1-healthy": "time column",
+        "run2-healthy": "wav header",
+        "run3-healthy": "given",
+        "imu-healthy": "header stamps",
+        "array-healthy": "given",
+        "element-cracked": "log times",
     }
 
 
@@ -278,7 +304,11 @@ def test_manifest_is_a_dataset_manifest(sources):
 
 
 def test_reimport_of_the_same_index_is_byte_identical(sources, tmp_path):
-    again = import_dataset(sources["index"]["train"], sources["root"] / "train", ImportOptions(column="acc", time_column="time", variable="vib"))
+    again = import_dataset(
+        sources["index"]["train"],
+        sources["root"] / "train",
+        ImportOptions(column="acc", time_column="time", variable="vib"),
+    )
     assert again == sources["manifests"]["train"]
 
 
@@ -299,7 +329,10 @@ def test_features_and_detectors_work_unchanged(sources, feature_tables, tmp_path
     verdicts = pd.concat([apply_model(model, feature_tables[name]) for name in ("test", "element")], ignore_index=True)
     by_id = verdicts.set_index("recording_id")
     assert dict(by_id["verdict"]) == {
-        "imu-healthy": "healthy", "imu-cracked": "cracked", "array-healthy": "healthy", "element-cracked": "cracked"
+        "imu-healthy": "healthy",
+        "imu-cracked": "cracked",
+        "array-healthy": "healthy",
+        "element-cracked": "cracked",
     }
     cracked = by_id.loc[["imu-cracked", "element-cracked"], "score"]
     healthy = by_id.loc[["imu-healthy", "array-healthy"], "score"]
@@ -322,14 +355,33 @@ def test_cli_imports_and_reports_errors_with_exit_codes(sources, tmp_path):
     app.command("import")(user_errors(import_command))
     runner = CliRunner()
     index = str(sources["index"]["train"])
-    ok = runner.invoke(app, ["import", index, "--out", str(tmp_path / "ds"), "--column", "acc", "--time-column", "time", "--variable", "vib"])
+    ok = runner.invoke(
+        app,
+        [
+            "import",
+            index,
+            "--out",
+            str(tmp_path / "ds"),
+            "--column",
+            "acc",
+            "--time-column",
+            "time",
+            "--variable",
+            "vib",
+        ],
+    )
     assert ok.exit_code == 0, ok.output
     assert "6 recordings (3 healthy, 3 cracked)" in ok.stdout
-    assert json.loads((tmp_path / "ds" / "manifest.json").read_text())["recordings"] == sources["manifests"]["train"]["recordings"]
+    assert (
+        json.loads((tmp_path / "ds" / "manifest.json").read_text())["recordings"]
+        == sources["manifests"]["train"]["recordings"]
+    )
 
     usage = runner.invoke(app, ["import", index, "--out", str(tmp_path / "x"), "--column", "acc", "--axis", "w"])
     assert usage.exit_code == 2 and "--axis: expected x, y or z, got 'w'" in usage.stderr
-    data = runner.invoke(app, ["import", index, "--out", str(tmp_path / "y"), "--column", "vibration", "--time-column", "time"])
+    data = runner.invoke(
+        app, ["import", index, "--out", str(tmp_path / "y"), "--column", "vibration", "--time-column", "time"]
+    )
     assert data.exit_code == 1
     assert "value column 'vibration' not found; available columns: time, acc" in data.stderr
     assert "run1-healthy.csv" in data.stderr and "line 2" in data.stderr
@@ -356,7 +408,9 @@ def test_mat_variable_choice_and_matrix_channels(tmp_path):
     x = gear_vibration(False, seed=6)
     scipy.io.savemat(tmp_path / "two.mat", {"a": x, "b": np.vstack([x, -x])})  # b: 2 x N, time along rows' length
     index = write_index(tmp_path / "index.csv", [row("two.mat", "healthy", sample_rate_hz=FS)])
-    with pytest.raises(DataError, match=r"2 numeric variables; choose one with --variable \(a 1x6000 double, b 2x6000 double\)"):
+    with pytest.raises(
+        DataError, match=r"2 numeric variables; choose one with --variable \(a 1x6000 double, b 2x6000 double\)"
+    ):
         import_dataset(index, tmp_path / "a", ImportOptions())
     with pytest.raises(DataError, match=r"no variable 'c'; variables: a 1x6000 double"):
         import_dataset(index, tmp_path / "a", ImportOptions(variable="c"))
@@ -414,7 +468,10 @@ def test_bad_index_rows_name_the_line_and_field(tmp_path, cells, message):
 @pytest.mark.parametrize(
     "content, message",
     [
-        ("acc\n1.0\n2.0\nabc\n4.0\n", r"a\.csv: data row 3: non-numeric value 'abc' in column 'acc'; expected a number"),
+        (
+            "acc\n1.0\n2.0\nabc\n4.0\n",
+            r"a\.csv: data row 3: non-numeric value 'abc' in column 'acc'; expected a number",
+        ),
         ("acc\n1.0\n\n2.0\n,\n", r"a\.csv: data row 3: an empty cell in column 'acc'"),
         ("acc\n1.0\nnan\n2.0\n", r"a\.csv: data row 2: non-finite value 'nan' in column 'acc'"),
         ("acc\n1.0\ninf\n", r"a\.csv: data row 2: non-finite value 'inf' in column 'acc'"),
@@ -462,7 +519,10 @@ def test_foreign_mcap_and_non_mcap(tmp_path):
         writer.finish()
     text, code = _bad(tmp_path, [row("chat.mcap", "healthy")], ImportOptions(axis="x"))
     assert code == 1
-    assert "chat.mcap: foreign MCAP: no sensor_msgs/msg/Imu or std_msgs/msg/Float64MultiArray topic; topics: /chatter (std_msgs/msg/String)" in text
+    assert (
+        "chat.mcap: foreign MCAP: no sensor_msgs/msg/Imu or std_msgs/msg/Float64MultiArray topic; topics: /chatter (std_msgs/msg/String)"
+        in text
+    )
     text, _ = _bad(tmp_path, [row("chat.mcap", "healthy")], ImportOptions(topic="/imu"))
     assert "chat.mcap: no topic '/imu'; topics: /chatter (std_msgs/msg/String)" in text
     (tmp_path / "fake.mcap").write_bytes(b"not a bag at all")
@@ -483,7 +543,9 @@ def test_matlab_v73_files_get_a_hint(tmp_path):
     block = header.ljust(116, b" ") + b"\x00" * 8 + b"\x00\x02" + b"IM"
     (tmp_path / "new.mat").write_bytes(block.ljust(512, b"\x00") + b"\x89HDF\r\n\x1a\n" + b"\x00" * 64)
     text, code = _bad(tmp_path, [row("new.mat", "healthy")], ImportOptions(sample_rate=FS))
-    assert code == 1 and "new.mat: a MATLAB v7.3 (HDF5) file, which scipy cannot read; re-save it in MATLAB as v7" in text
+    assert (
+        code == 1 and "new.mat: a MATLAB v7.3 (HDF5) file, which scipy cannot read; re-save it in MATLAB as v7" in text
+    )
     (tmp_path / "junk.mat").write_bytes(b"junk" * 50)
     text, _ = _bad(tmp_path, [row("junk.mat", "healthy")], ImportOptions(sample_rate=FS))
     assert "junk.mat: not a readable MATLAB .mat file" in text
@@ -534,9 +596,15 @@ def test_keep_going_imports_the_other_rows_and_lists_failures(tmp_path):
     write_csv(tmp_path / "good.csv", gear_vibration(False, 1), time=False)
     write_csv(tmp_path / "also.csv", gear_vibration(True, 2), time=False)
     (tmp_path / "bad.csv").write_text("acc\n1\nx\n")
-    index = write_index(tmp_path / "index.csv", [
-        row("good.csv", "healthy"), row("bad.csv", "cracked"), row("also.csv", "cracked"), row("good.csv", "sick", recording_id="g2"),
-    ])
+    index = write_index(
+        tmp_path / "index.csv",
+        [
+            row("good.csv", "healthy"),
+            row("bad.csv", "cracked"),
+            row("also.csv", "cracked"),
+            row("good.csv", "sick", recording_id="g2"),
+        ],
+    )
     with pytest.raises(DataError, match="bad.csv: data row 2"):
         import_dataset(index, tmp_path / "strict", CSV)
     assert not (tmp_path / "strict" / "manifest.json").exists()
@@ -601,13 +669,14 @@ n_boot = 20
 """
 
 
+@pytest.mark.slow
 def test_run_and_evaluate_import_the_recordings_of_a_config(sources, tmp_path):
     """[recordings] puts an import stage first; a changed source file re-imports it."""
     import shutil
 
+    from gearcm.pipelines.cli import app
     from gearcm.pipelines.run.lock import read_lock
     from gearcm.pipelines.run.pipeline import run_pipeline
-    from gearcm.pipelines.cli import app
 
     root = tmp_path / "rig"
     shutil.copytree(sources["root"] / "raw", root / "raw")

@@ -266,7 +266,11 @@ CASES = {
     "full-snapshot-route": (500, 300, MrDMDParams(levels=4, rank=8, nyquist_factor=None)),
     "full-svht-projected": (800, 50, MrDMDParams(levels=4, nyquist_factor=None, exact=False)),
     "svd-solver-subsampled": (1200, 60, MrDMDParams(levels=5, solver="svd")),
-    "svd-solver-full-projected": (600, 40, MrDMDParams(levels=4, rank=8, nyquist_factor=None, exact=False, solver="svd")),
+    "svd-solver-full-projected": (
+        600,
+        40,
+        MrDMDParams(levels=4, rank=8, nyquist_factor=None, exact=False, solver="svd"),
+    ),
 }
 SLOW_CASES = ("full-snapshot-route", "full-svht-projected")  # several seconds each: make test, not test-fast
 
@@ -276,7 +280,12 @@ def compare(a, b, scale):
     for la, lb in zip(a.levels, b.levels, strict=True):
         assert len(la.nodes) == len(lb.nodes) == 2 ** (la.level - 1)
         for na, nb in zip(la.nodes, lb.nodes, strict=True):
-            assert (na.col_start, na.col_stop, na.step, na.n_snapshots) == (nb.col_start, nb.col_stop, nb.step, nb.n_snapshots)
+            assert (na.col_start, na.col_stop, na.step, na.n_snapshots) == (
+                nb.col_start,
+                nb.col_stop,
+                nb.step,
+                nb.n_snapshots,
+            )
             assert na.rank == nb.rank, (la.level, na.index)
             assert na.n_slow == nb.n_slow, (la.level, na.index)
             assert matched_max_error(na.eigenvalues, nb.eigenvalues) < 1e-8
@@ -360,7 +369,9 @@ PYDMD_CASES = {
 }
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "long-delay" else n for n in PYDMD_CASES])
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n == "long-delay" else n for n in PYDMD_CASES]
+)
 def test_agrees_with_pydmd_mrdmd_without_subsampling(name):
     """PyDMD MrDMD(DMD(svd_rank=r, exact=True), max_level=L-1, max_cycles) on the explicit
     Hankel matrix = ours with nyquist_factor=None, rank=r, levels=L, dt = 1 sample.

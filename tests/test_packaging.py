@@ -7,6 +7,7 @@ drops out of the wheel; these tests build the wheel and look inside.
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -15,25 +16,43 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {"gearcm": "gearcm", "simulate": "gearcm/simulate", "features": "gearcm/features",
-           "detect": "gearcm/detect", "pipelines": "gearcm/pipelines"}
+FOLDERS = {
+    "gearcm": "gearcm",
+    "simulate": "gearcm/simulate",
+    "features": "gearcm/features",
+    "detect": "gearcm/detect",
+    "pipelines": "gearcm/pipelines",
+}
 OLD_NAMES = ("simulate", "features", "detect", "pipelines")
 
-pytestmark = pytest.mark.slow
+# one worker builds the wheel once for the tests that read it
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 
 
 def _python(code: str, cwd: Path, **env: str) -> subprocess.CompletedProcess:
     import os
 
-    return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=300,
-                          env={**os.environ, **env})
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=300, env={**os.environ, **env}
+    )
 
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    # Built from a copy of the sources: setuptools writes build/ and gearcm.egg-info/ next to
+    # pyproject.toml, and a build/ left in the repository would be shared with other builds.
+    source = tmp_path_factory.mktemp("source")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
+    for folder in FOLDERS:
+        shutil.copytree(ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     out = tmp_path_factory.mktemp("wheel")
-    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(ROOT)],
-                           capture_output=True, text=True, timeout=600)
+    built = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(source)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert built.returncode == 0, built.stderr
     (path,) = out.glob("gearcm-*.whl")
     return path
@@ -54,13 +73,20 @@ def test_the_wheel_holds_every_package_under_gearcm_and_nothing_else(wheel: Path
 
 def test_the_wheel_imports_from_outside_the_repository(wheel: Path, tmp_path: Path):
     target = tmp_path / "site"
-    installed = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target),
-                                str(wheel)], capture_output=True, text=True, timeout=300)
+    installed = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert installed.returncode == 0, installed.stderr
     away = tmp_path / "elsewhere"
     away.mkdir()
-    done = _python("import gearcm, gearcm.simulate, gearcm.pipelines.cli; print(gearcm.simulate.__file__)", away,
-                   PYTHONPATH=str(target))
+    done = _python(
+        "import gearcm, gearcm.simulate, gearcm.pipelines.cli; print(gearcm.simulate.__file__)",
+        away,
+        PYTHONPATH=str(target),
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().startswith(str(target)), done.stdout
     for name in OLD_NAMES:

@@ -52,7 +52,9 @@ def _recording(cracked: bool, rate=20000.0, shaft=50.0, teeth=16, seconds=1.0) -
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory, synthetic_frame, write_table):
     root = tmp_path_factory.mktemp("report")
-    table = write_table(root / "features.parquet", synthetic_frame(effect=3.0, windows=2), features_config=SMALL_FEATURES)
+    table = write_table(
+        root / "features.parquet", synthetic_frame(effect=3.0, windows=2), features_config=SMALL_FEATURES
+    )
     frame, provenance = read_features(table)
     result = evaluate_features(table, SECTION)
     dataset = root / "dataset"
@@ -62,8 +64,16 @@ def evaluated(tmp_path_factory, synthetic_frame, write_table):
         write_recording(dataset / f"{base}-{health}.mcap", _recording(health == "cracked"), library="test")
     out = root / "out"
     page = write_report(out, result, frame, provenance, dataset_dir=dataset)
-    return {"root": root, "table": table, "frame": frame, "provenance": provenance, "result": result,
-            "out": out, "page": page, "dataset": dataset}
+    return {
+        "root": root,
+        "table": table,
+        "frame": frame,
+        "provenance": provenance,
+        "result": result,
+        "out": out,
+        "page": page,
+        "dataset": dataset,
+    }
 
 
 def test_three_reports_and_figures_are_written(evaluated):
@@ -104,15 +114,20 @@ def test_report_json_follows_the_documented_schema(evaluated):
             assert row[key] is None or isinstance(row[key], float)
     # per scenario: the paper grid (3 settings x 3 severities x 2 winds) for every (detector, set, protocol)
     best = doc["summary"]["best"]
-    rows = [r for r in doc["per_scenario"] if (r["detector"], r["feature_set"], r["protocol"]) ==
-            (best["detector"], best["feature_set"], "grouped_cv")]
+    rows = [
+        r
+        for r in doc["per_scenario"]
+        if (r["detector"], r["feature_set"], r["protocol"]) == (best["detector"], best["feature_set"], "grouped_cv")
+    ]
     assert len(rows) == 18
     assert isinstance(doc["failures"], list)
 
 
 def test_nan_values_become_null(evaluated, tmp_path):
-    result = evaluate_features(evaluated["table"], DetectSection(detectors=["logistic"], feature_sets=["wavelet"],
-                                                                 protocols=["grouped_cv"], n_boot=0))
+    result = evaluate_features(
+        evaluated["table"],
+        DetectSection(detectors=["logistic"], feature_sets=["wavelet"], protocols=["grouped_cv"], n_boot=0),
+    )
     doc = build_report(result, evaluated["frame"], evaluated["provenance"])
     assert all(r["ci_low"] is None and r["ci_high"] is None for r in doc["metrics"])
     json.dumps(doc, allow_nan=False)  # raises on any NaN left
@@ -123,8 +138,12 @@ def test_verdict_is_generated_from_the_numbers(evaluated):
     doc = json.loads((evaluated["out"] / "report.json").read_text())
     best = doc["summary"]["best"]
     metrics = evaluated["result"].metrics
-    auc = metrics[(metrics["fold"] == "all") & (metrics["metric"] == "roc_auc") & (metrics["protocol"] == "grouped_cv")
-                  & (metrics["detector"] != "threshold")]
+    auc = metrics[
+        (metrics["fold"] == "all")
+        & (metrics["metric"] == "roc_auc")
+        & (metrics["protocol"] == "grouped_cv")
+        & (metrics["detector"] != "threshold")
+    ]
     top = auc.sort_values("value", ascending=False).iloc[0]
     assert top["value"] - 0.005 <= best["auc"] <= top["value"]
     assert best["n_tied"] == int((auc["value"] >= top["value"] - 0.005).sum())
@@ -167,8 +186,11 @@ def test_scenario_matrix_has_every_scenario_and_feature_set(evaluated):
     keys = {(r["internal_setting"], r["wind"], r["severity_percent"]) for r in matrix["rows"]}
     assert len(matrix["rows"]) == len(keys) == 18
     # every cell agrees with the per-scenario row of the chosen detector
-    per = {(r["feature_set"], r["detector"], r["internal_setting"], r["wind"], float(r["severity_percent"])): r
-           for r in doc["per_scenario"] if r["protocol"] == "leave_one_wind_out"}
+    per = {
+        (r["feature_set"], r["detector"], r["internal_setting"], r["wind"], float(r["severity_percent"])): r
+        for r in doc["per_scenario"]
+        if r["protocol"] == "leave_one_wind_out"
+    }
     for row in matrix["rows"]:
         for fs, det in matrix["detectors"].items():
             source = per[(fs, det, row["internal_setting"], row["wind"], float(row["severity_percent"]))]
@@ -184,18 +206,44 @@ def test_report_without_dataset_skips_signal_figures(evaluated, tmp_path):
 @pytest.mark.slow
 def test_cli_evaluate_writes_the_reports(evaluated, tmp_path):
     config = tmp_path / "c.toml"
-    config.write_text('[detect]\ndetectors = ["logistic", "threshold"]\nfeature_sets = ["wavelet"]\nn_boot = 20\n'
-                      'protocols = ["grouped_cv", "leave_one_wind_out"]\n')
+    config.write_text(
+        '[detect]\ndetectors = ["logistic", "threshold"]\nfeature_sets = ["wavelet"]\nn_boot = 20\n'
+        'protocols = ["grouped_cv", "leave_one_wind_out"]\n'
+    )
     out = tmp_path / "rep"
-    result = CliRunner().invoke(app, ["detect", "evaluate", str(evaluated["table"]), "--config", str(config),
-                                      "--out", str(out), "--dataset", str(evaluated["dataset"])])
+    result = CliRunner().invoke(
+        app,
+        [
+            "detect",
+            "evaluate",
+            str(evaluated["table"]),
+            "--config",
+            str(config),
+            "--out",
+            str(out),
+            "--dataset",
+            str(evaluated["dataset"]),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert str(out / "report.html") in result.output
     assert "grouped_cv" in result.output and "logistic" in result.output
     for name in ("report.json", "report.md", "report.html"):
         assert (out / name).is_file()
-    result = CliRunner().invoke(app, ["detect", "evaluate", str(evaluated["table"]), "--config", str(config),
-                                      "--out", str(out), "--dataset", str(tmp_path / "missing")])
+    result = CliRunner().invoke(
+        app,
+        [
+            "detect",
+            "evaluate",
+            str(evaluated["table"]),
+            "--config",
+            str(config),
+            "--out",
+            str(out),
+            "--dataset",
+            str(tmp_path / "missing"),
+        ],
+    )
     assert result.exit_code == 1 and "Traceback" not in result.output
 
 
@@ -206,15 +254,28 @@ CHROMIUM = Path("/usr/bin/chromium")
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium")
 def test_report_renders_headless_with_images(evaluated, tmp_path):
     page = evaluated["out"] / "report.html"
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}"]
-    dom = subprocess.run([str(CHROMIUM), *flags, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+        f"--user-data-dir={tmp_path / 'profile'}",
+    ]
+    dom = subprocess.run(
+        [str(CHROMIUM), *flags, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120
+    )
     assert dom.returncode == 0, dom.stderr[-2000:]
     assert len(re.findall(r'<img[^>]*src="data:image/png;base64,', dom.stdout)) == 6
     assert 'id="verdict"' in dom.stdout
     shot = tmp_path / "shot.png"
-    subprocess.run([str(CHROMIUM), *flags, f"--screenshot={shot}", "--window-size=1200,3000", page.as_uri()],
-                   capture_output=True, timeout=120)
+    subprocess.run(
+        [str(CHROMIUM), *flags, f"--screenshot={shot}", "--window-size=1200,3000", page.as_uri()],
+        capture_output=True,
+        timeout=120,
+    )
     assert shot.is_file() and shot.stat().st_size > 10_000
 
 
@@ -230,7 +291,9 @@ def test_saved_components_are_used_when_present(evaluated, tmp_path):
     # a features config the recordings cannot be decomposed with: only the saved files can work
     provenance = {**evaluated["provenance"], "gearcm.features_config": json.dumps({"signal": "no_such_channel"})}
     out = tmp_path / "with"
-    write_report(out, evaluated["result"], frame, provenance, dataset_dir=evaluated["dataset"], components_dir=components)
+    write_report(
+        out, evaluated["result"], frame, provenance, dataset_dir=evaluated["dataset"], components_dir=components
+    )
     doc = json.loads((out / "report.json").read_text())
     assert "components" in {f["name"] for f in doc["figures"]}
     out = tmp_path / "without"

@@ -21,7 +21,10 @@ GEARCM = [sys.executable, "-m", "gearcm.pipelines.cli"]
 def _run(cwd: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         [*GEARCM, "run", "config.toml", "--out", "run", "--jobs", "2", *extra],
-        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
     )
 
 

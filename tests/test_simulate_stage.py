@@ -141,9 +141,13 @@ def test_dataset_is_byte_identical_and_round_trips(small_config: Path, tmp_path:
 def test_sensor_noise_has_the_requested_snr(small_config: Path, tmp_path: Path):
     config, raw = load_config(small_config)
     clean = parse_config(
-        {**json.loads(json.dumps(config.model_dump(mode="json"))),
-         "simulate": {**config.model_dump(mode="json")["simulate"],
-                      "sensor": {**config.model_dump(mode="json")["simulate"]["sensor"], "snr_db": None}}}
+        {
+            **json.loads(json.dumps(config.model_dump(mode="json"))),
+            "simulate": {
+                **config.model_dump(mode="json")["simulate"],
+                "sensor": {**config.model_dump(mode="json")["simulate"]["sensor"], "snr_db": None},
+            },
+        }
     )
     simulate_dataset(config, raw, tmp_path / "noisy", jobs=1)
     simulate_dataset(clean, raw, tmp_path / "clean", jobs=1)
@@ -241,17 +245,45 @@ def test_cli_tour(small_config: Path, tmp_path: Path):
 
 def test_physical_config_matches_the_dimensionless_one(tmp_path: Path):
     """[simulate.physical] with the SI values that the groups imply gives the same recording."""
-    groups_cfg = parse_config({"simulate": {"revolutions": 3, "scenarios": {
-        "severities_percent": [13.0], "wind": ["steady"], "internal_settings": {"first": [0.01, 0.004, 0.002]}}}})
+    groups_cfg = parse_config(
+        {
+            "simulate": {
+                "revolutions": 3,
+                "scenarios": {
+                    "severities_percent": [13.0],
+                    "wind": ["steady"],
+                    "internal_settings": {"first": [0.01, 0.004, 0.002]},
+                },
+            }
+        }
+    )
     physical = groups_cfg.simulate.base_physical()
-    physical_cfg = parse_config({"simulate": {"revolutions": 3, "scenarios": {
-        "severities_percent": [13.0], "wind": ["steady"], "internal_settings": {"first": [0.01, 0.004, 0.002]}},
-        "physical": {
-            "inertia_driving": 0.00115, "inertia_driven": 0.00115, "base_radius_driving": 0.05,
-            "base_radius_driven": 0.05, "teeth_driving": 16, "teeth_driven": 16,
-            "mean_mesh_stiffness": 3.8e8, "backlash": 2e-4, "damping_ratio": 0.05,
-            "shaft_speed_rpm": physical.shaft_speed_rpm, "mean_torque": 190.0,
-            "ste_amplitudes": [1e-6, 4e-7, 2e-7]}}})
+    physical_cfg = parse_config(
+        {
+            "simulate": {
+                "revolutions": 3,
+                "scenarios": {
+                    "severities_percent": [13.0],
+                    "wind": ["steady"],
+                    "internal_settings": {"first": [0.01, 0.004, 0.002]},
+                },
+                "physical": {
+                    "inertia_driving": 0.00115,
+                    "inertia_driven": 0.00115,
+                    "base_radius_driving": 0.05,
+                    "base_radius_driven": 0.05,
+                    "teeth_driving": 16,
+                    "teeth_driven": 16,
+                    "mean_mesh_stiffness": 3.8e8,
+                    "backlash": 2e-4,
+                    "damping_ratio": 0.05,
+                    "shaft_speed_rpm": physical.shaft_speed_rpm,
+                    "mean_torque": 190.0,
+                    "ste_amplitudes": [1e-6, 4e-7, 2e-7],
+                },
+            }
+        }
+    )
     a = simulate_dataset(groups_cfg, b"", tmp_path / "groups", jobs=1)
     b = simulate_dataset(physical_cfg, b"", tmp_path / "physical", jobs=1)
     assert [e["file"] for e in a["recordings"]] == [e["file"] for e in b["recordings"]]
@@ -273,11 +305,20 @@ def test_openfast_torque_enters_with_the_paper_normalisation(tmp_path: Path):
     lines += [f"{a:.3f}\t{b:.6f}\t{b:.6f}" for a, b in zip(t, hss, strict=True)]
     path = tmp_path / "run.out"
     path.write_text("\n".join(lines) + "\n")
-    config = parse_config({"simulate": {
-        "revolutions": 3, "transient_revolutions": 0.5,
-        "wind": {"source": "openfast", "path": str(path), "channel": "HSShftTq", "torque_scale": 10.0},
-        "scenarios": {"severities_percent": [13.0], "wind": ["turbulent"],
-                      "internal_settings": {"first": [0.01, 0.004, 0.002]}}}})
+    config = parse_config(
+        {
+            "simulate": {
+                "revolutions": 3,
+                "transient_revolutions": 0.5,
+                "wind": {"source": "openfast", "path": str(path), "channel": "HSShftTq", "torque_scale": 10.0},
+                "scenarios": {
+                    "severities_percent": [13.0],
+                    "wind": ["turbulent"],
+                    "internal_settings": {"first": [0.01, 0.004, 0.002]},
+                },
+            }
+        }
+    )
     simulate_dataset(config, b"", tmp_path / "ds", jobs=1)
     rec = read_recording(tmp_path / "ds" / "first-sev13-turbulent-r0-healthy.mcap")
     torque = np.asarray(rec.signals["torque"].samples)

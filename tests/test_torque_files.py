@@ -274,7 +274,16 @@ def test_csv_header_without_delimiter(tmp_path):
 
 @pytest.mark.parametrize(
     ("unit", "factor"),
-    [("N m", 1.0), ("N-m", 1.0), ("Nm", 1.0), ("N·m", 1.0), ("kN m", 1e3), ("(kN-m)", 1e3), ("kN·m", 1e3), ("KNM", 1e3)],
+    [
+        ("N m", 1.0),
+        ("N-m", 1.0),
+        ("Nm", 1.0),
+        ("N·m", 1.0),
+        ("kN m", 1e3),
+        ("(kN-m)", 1e3),
+        ("kN·m", 1e3),
+        ("KNM", 1e3),
+    ],
 )
 def test_torque_unit_factor(unit, factor):
     assert torque_unit_factor(unit) == factor
