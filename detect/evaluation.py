@@ -64,6 +64,7 @@ from .groups import check_no_leakage, cracked_labels, physical_groups, twin_grou
 from .metrics import BootstrapParams, metric_table, roc_auc
 
 __all__ = [
+    "METRIC_COLUMNS",
     "PROTOCOLS",
     "Fold",
     "fold_family",
@@ -80,6 +81,21 @@ __all__ = [
 ]
 
 PROTOCOLS = ("grouped_cv", "leave_one_wind_out", "leave_one_setting_out", "train_one_severity")
+#: the columns of :attr:`EvaluationResult.metrics`, in order
+METRIC_COLUMNS = (
+    "detector",
+    "feature_set",
+    "protocol",
+    "fold",
+    "metric",
+    "value",
+    "ci_low",
+    "ci_high",
+    "n_test_windows",
+    "n_test_groups",
+    "n_boot_valid",
+    "reason",
+)
 
 
 class Fold(NamedTuple):
@@ -463,24 +479,10 @@ def evaluate(
                 table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, "all"))
                 table["reason"] = f"feature set {fs!r} has no columns in this table"
                 metric_parts.append(table.assign(fold="all", detector=spec.key, feature_set=fs, protocol=protocol))
-    metric_columns = [
-        "detector",
-        "feature_set",
-        "protocol",
-        "fold",
-        "metric",
-        "value",
-        "ci_low",
-        "ci_high",
-        "n_test_windows",
-        "n_test_groups",
-        "n_boot_valid",
-        "reason",
-    ]
     metrics = (
-        pd.concat(metric_parts, ignore_index=True)[metric_columns]
+        pd.concat(metric_parts, ignore_index=True)[list(METRIC_COLUMNS)]
         if metric_parts
-        else pd.DataFrame(columns=metric_columns)
+        else pd.DataFrame(columns=list(METRIC_COLUMNS))
     )
     scores = _scores_table(frame, original_index, score_parts, yv, groups)
     fold_rows = []

@@ -7,6 +7,7 @@ drops out of the wheel; these tests build the wheel and look inside.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -14,15 +15,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from package_tree import FOLDERS, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {
-    "gearcm": "gearcm",
-    "simulate": "gearcm/simulate",
-    "features": "gearcm/features",
-    "detect": "gearcm/detect",
-    "pipelines": "gearcm/pipelines",
-}
 OLD_NAMES = ("simulate", "features", "detect", "pipelines")
 
 # one worker builds the wheel once for the tests that read it
@@ -30,8 +24,6 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("wheel")]
 
 
 def _python(code: str, cwd: Path, **env: str) -> subprocess.CompletedProcess:
-    import os
-
     return subprocess.run(
         [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=300, env={**os.environ, **env}
     )
@@ -62,8 +54,8 @@ def test_the_wheel_holds_every_package_under_gearcm_and_nothing_else(wheel: Path
     names = zipfile.ZipFile(wheel).namelist()
     assert all(n.startswith(("gearcm/", "gearcm-")) for n in names), [n for n in names if not n.startswith("gearcm")]
     expected = {
-        f"{target}/{p.relative_to(ROOT / folder).as_posix()}"
-        for folder, target in FOLDERS.items()
+        f"{name.replace('.', '/')}/{p.relative_to(ROOT / folder).as_posix()}"
+        for folder, name in FOLDERS.items()
         for p in (ROOT / folder).rglob("*.py")
     }
     missing = sorted(expected - set(names))

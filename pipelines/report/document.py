@@ -93,7 +93,7 @@ def build_report(
             "report.dataset_dir": str(dataset_dir) if dataset_dir is not None else None,
         }
     )
-    metric_cols = [c for c in (*METRIC_KEYS, "n_boot_valid", "reason") if c in result.metrics.columns]
+    metric_cols = [c for c in METRIC_KEYS if c in result.metrics.columns]
     return json_safe(
         {
             "schema": SCHEMA,

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from gearcm.detect.evaluation import METRIC_COLUMNS
 from gearcm.pipelines.common import json_safe
 
 SCHEMA = "gearcm-report/1"
@@ -22,18 +23,7 @@ REPORT_KEYS = (
     "figures",
     "figure_errors",
 )
-METRIC_KEYS = (
-    "detector",
-    "feature_set",
-    "protocol",
-    "fold",
-    "metric",
-    "value",
-    "ci_low",
-    "ci_high",
-    "n_test_windows",
-    "n_test_groups",
-)
+METRIC_KEYS = METRIC_COLUMNS  # a row of report.json's metrics: the evaluation's columns
 PROTOCOL_NAMES = {
     "grouped_cv": "grouped cross-validation",
     "leave_one_wind_out": "leave-one-wind-out",
