@@ -13,7 +13,9 @@ exit code, never a traceback.
                                      previous run (gearcm.pipelines.history); .regressions
 
 The CLI turns any of them into ``error: <message>`` and ``exit_code``; library callers
-catch :class:`GearcmError` or one of its kinds.
+catch :class:`GearcmError` or one of its kinds. Every one of them pickles with its message
+and attributes, so an error raised in a worker process (a local pool or Dask) reaches the
+caller as it was raised.
 """
 
 from __future__ import annotations
@@ -45,6 +47,17 @@ class GearcmError(Exception):
         super().__init__(message)
         self.path = None if path is None else os.fspath(path)
         self.field = field
+
+    def __reduce__(self):
+        # Exceptions pickle as cls(*args), which the subclasses' own signatures do not take.
+        return (_rebuild, (type(self), self.args, self.__dict__))
+
+
+def _rebuild(cls: type[GearcmError], args: tuple, state: dict) -> GearcmError:
+    error = cls.__new__(cls)
+    Exception.__init__(error, *args)
+    error.__dict__.update(state)
+    return error
 
 
 class ConfigError(GearcmError):

@@ -37,19 +37,17 @@ def _fail(message: str, code: int) -> None:
 
 
 def user_errors(command):
-    """Turn GearcmError (and dataset file errors) into one message and an exit code."""
+    """Turn a GearcmError into one message and its exit code (and an unforeseen OSError into
+    one naming the file)."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
-        from gearcm.pipelines.errors import DatasetFileError
-
         try:
             return command(*args, **kwargs)
-        except (GearcmError, DatasetFileError) as error:
+        except GearcmError as error:
             if _state["debug"]:
                 raise
-            code = error.exit_code if isinstance(error, GearcmError) else DataError.exit_code
-            _fail(str(error), code)
+            _fail(str(error), error.exit_code)
         except OSError as error:  # a file or directory the stages did not anticipate
             if _state["debug"]:
                 raise

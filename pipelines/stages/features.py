@@ -20,7 +20,7 @@ from gearcm.detect.features import feature_columns
 from gearcm.features.methods import WindowFeatures, WindowSizeError
 from gearcm.pipelines.common import atomic_output, section_hash
 from gearcm.pipelines.config import FeaturesSection
-from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError, DatasetFileError
+from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError
 from gearcm.pipelines.executors import ExecutorSpec, TaskPool
 from gearcm.pipelines.formats.manifest import RecordingInput, dataset_inputs, read_manifest
 from gearcm.pipelines.formats.mcap import read_recording
@@ -102,10 +102,7 @@ def recording_features_or_failure(item: RecordingInput, section: FeaturesSection
 
 
 def _recording_features(item: RecordingInput, section: FeaturesSection, components_dir: str | None):
-    try:
-        recording = read_recording(item.path)
-    except DatasetFileError as error:
-        raise DataError(str(error)) from None
+    recording = read_recording(item.path)
     if section.signal not in recording.signals:
         raise DataError(
             f"{item.path}: no channel {section.signal!r} (features.signal); has {sorted(recording.signals)}"

@@ -28,7 +28,7 @@ import numpy as np
 
 from gearcm import __version__
 from gearcm.pipelines.common import atomic_write_json, section_hash, sha256_file
-from gearcm.pipelines.errors import BatchFailures, DataError, DatasetFileError
+from gearcm.pipelines.errors import BatchFailures, DataError
 from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
 from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
 from gearcm.pipelines.formats.recordings import (
@@ -200,7 +200,7 @@ def import_dataset(
                 )
             seen[row.recording_id] = line
             entries.append(_import_row(row, options, out, digest, ("text/csv", raw)))
-        except (DataError, DatasetFileError) as error:
+        except DataError as error:
             message = str(error) if str(error).startswith(str(index_csv)) else f"{error} ({index_csv}, line {line})"
             if not keep_going:
                 raise DataError(message) from None

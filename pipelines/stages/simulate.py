@@ -20,7 +20,7 @@ import numpy as np
 from gearcm import __version__
 from gearcm.pipelines.common import atomic_write_json
 from gearcm.pipelines.config import Config, SimulateSection, config_hash, resolved
-from gearcm.pipelines.errors import ConfigError, DataError, TorqueFileError
+from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.executors import ExecutorSpec, TaskPool
 from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
 from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
@@ -150,12 +150,9 @@ def torque_series(sim: SimulateSection, seed: int) -> tuple[np.ndarray, np.ndarr
         series = turbulent_hss_torque(w.mean_speed, w.turbulence_class, w.duration, w.time_step, seed)
         return series.time, series.hss_torque
 
-    try:
-        if w.source == "openfast":
-            return read_openfast_out(w.path, w.channel)
-        return read_torque_csv(w.path, w.channel, time_column=w.time_column, torque_unit=w.torque_unit)
-    except TorqueFileError as error:
-        raise DataError(str(error)) from None
+    if w.source == "openfast":
+        return read_openfast_out(w.path, w.channel)
+    return read_torque_csv(w.path, w.channel, time_column=w.time_column, torque_unit=w.torque_unit)
 
 
 def simulate_job(job: RecordingJob, sim: SimulateSection, torque: tuple[np.ndarray, np.ndarray] | None):

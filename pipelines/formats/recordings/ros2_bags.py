@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gearcm.pipelines.errors import ConfigError, DataError, DatasetFileError
+from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.formats.mcap import _wrap_errors, open_mcap_reader
 from gearcm.pipelines.formats.recordings.options import SourceSignal
 from gearcm.pipelines.formats.recordings.sampling import rate_from_times
@@ -174,18 +174,15 @@ def read_mcap_signal(
     """
     path = Path(path)
     decoders = _ros2_decoders()
-    try:
-        with open_mcap_reader(path, decoder_factories=decoders or []) as reader:
-            types = _topic_types(path, reader)
-            chosen = _choose_topic(path, types, topic)
-            kind = types[chosen]
-            if decoders is None:
-                raise ConfigError(
-                    "reading ROS 2 MCAP files needs the mcap-ros2-support package (pip install mcap-ros2-support)"
-                )
-            messages = _decoded_messages(path, reader, chosen)
-    except DatasetFileError as error:
-        raise DataError(str(error)) from None
+    with open_mcap_reader(path, decoder_factories=decoders or []) as reader:
+        types = _topic_types(path, reader)
+        chosen = _choose_topic(path, types, topic)
+        kind = types[chosen]
+        if decoders is None:
+            raise ConfigError(
+                "reading ROS 2 MCAP files needs the mcap-ros2-support package (pip install mcap-ros2-support)"
+            )
+        messages = _decoded_messages(path, reader, chosen)
     if not messages:
         raise DataError(f"{path}: topic {chosen!r} has no messages")
     build = _imu_signal if kind == IMU_SCHEMA else _array_signal
