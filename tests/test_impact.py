@@ -84,6 +84,7 @@ def _free_pair(**overrides) -> ImpactTrain:
     return ImpactTrain(**fields)
 
 
+@pytest.mark.slow  # 6-7 s, most of it compiling the impact kernels on a fresh clone
 def test_simulated_impact_reverses_the_relative_velocity_and_keeps_gear_momentum():
     train = _free_pair()
     m1, m2, _, _ = train.masses
@@ -153,6 +154,7 @@ def _absolute_rhs(train: ImpactTrain):
     return rhs
 
 
+@pytest.mark.slow  # 6-7 s, most of it compiling the impact kernels on a fresh clone
 def test_without_contact_loss_the_model_is_the_smooth_linear_train(paper):
     train = replace(
         paper,
@@ -180,6 +182,7 @@ def test_without_contact_loss_the_model_is_the_smooth_linear_train(paper):
     assert np.max(np.abs(r.states[:, 0] - u_ref)) < 1e-5 * np.ptp(u_ref) + 1e-12
 
 
+@pytest.mark.slow  # 6-7 s, most of it compiling the impact kernels on a fresh clone
 def test_parallel_sweep_reproduces_each_speed_run_alone(paper):
     # The sweep deals speeds round-robin to the threads and advances event-free steps on a
     # fast path; each speed must still get its own trajectory, the one the recorder
@@ -210,6 +213,7 @@ def _regime(train: ImpactTrain, transient: int, kept: int = 200, lyapunov_period
     return classify_regime(pts[0], scales, lam * train.mesh_period)
 
 
+@pytest.mark.slow  # 6-7 s, most of it compiling the impact kernels on a fresh clone
 def test_shipped_config_is_period_one_at_1000_rpm_with_a_negative_exponent(paper):
     regime = _regime(paper.with_speed(1000), transient=1500, lyapunov_periods=200)
     assert regime.label == "period-1"
