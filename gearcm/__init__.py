@@ -20,12 +20,66 @@ Errors
 
 Examples
 --------
+A tiny run: three gear settings, one crack severity, steady wind, Fourier features.
+
+>>> import tempfile, pathlib
 >>> import gearcm
->>> gearcm.FeatureParams().methods
-('mrdmd', 'wavelet', 'fourier', 'tsa', 'emd')
->>> detector = gearcm.make_detector("threshold")
->>> type(detector).__name__
-'ThresholdDetector'
+>>> folder = pathlib.Path(tempfile.mkdtemp())
+>>> _ = (folder / "tiny.toml").write_text('''
+... [run]
+... name = "tiny"
+... [simulate]
+... revolutions = 24
+... transient_revolutions = 1
+... [simulate.scenarios]
+... severities_percent = [16.0]
+... wind = ["steady"]
+... [simulate.sensor]
+... sample_rate = 20000.0
+... outputs = ["acceleration", "shaft_angle"]
+... [features]
+... methods = ["fourier"]
+... [features.windows]
+... delay_revolutions = 3
+... extra_samples = 1000
+... levels = 3
+... [detect]
+... detectors = ["logistic"]
+... feature_sets = ["fourier"]
+... protocols = ["grouped_cv"]
+... n_boot = 0
+... ''')
+>>> config, _ = gearcm.load_config(folder / "tiny.toml", overrides=["detect.seed=1"])
+>>> config.detect.seed, len(config.simulate.scenarios.internal_settings)
+(1, 3)
+
+One recording to arrays, and its features:
+
+>>> job, record = gearcm.simulate_recording(config, "first-sev16-steady-r0-cracked")
+>>> job.health, round(record.sample_rate, 6), sorted(record.channels)
+('cracked', 20000.0, ['acceleration', 'shaft_angle'])
+>>> calculator = gearcm.WindowFeatures(config.features.params(), record.sample_rate,
+...                                    job.physical.shaft_frequency, job.physical.teeth_driving)
+>>> table = calculator.table(record.channels["acceleration"])
+>>> len(table) > 0 and "fourier.1.sideband_ratio" in table
+True
+
+The whole run, cached, with its evaluation in the history (``OUT/history.sqlite``):
+
+>>> outcome = gearcm.run(folder / "tiny.toml", out=folder / "run")
+>>> outcome.ran, outcome.history_run
+(['simulate', 'features', 'evaluate'], 1)
+>>> gearcm.run(folder / "tiny.toml", out=folder / "run").ran  # nothing changed
+[]
+
+Detectors on the features table:
+
+>>> import pandas as pd
+>>> frame = pd.read_parquet(outcome.out / "features" / "features.parquet")
+>>> X, y = gearcm.select(frame, gearcm.feature_sets(frame)["fourier"]), gearcm.cracked_labels(frame)
+>>> detector = gearcm.make_detector("logistic").fit(X, y)
+>>> detector.predict(X).shape == y.shape
+True
 """
 
 from __future__ import annotations

@@ -121,11 +121,35 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
 
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> tuple[Config, bytes]:
-    """Read and validate a TOML config; returns the config and the file's bytes.
+    """Read and validate a TOML run config, as every ``gearcm`` command does.
 
     A config may start from another (``extends = "base.toml"``, relative to the file) and
-    change only what differs; ``overrides`` are ``--set section.key=value`` assignments,
-    applied last."""
+    change only what differs.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+    overrides : sequence of str
+        ``--set`` assignments ``section.key=value`` (the value read as a TOML value),
+        applied last.
+
+    Returns
+    -------
+    config : Config
+        The validated config, every default filled in.
+    raw : bytes
+        The file's bytes (``gearcm simulate`` attaches them to every recording).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the dotted field (``error.field``) of the first problem.
+
+    Examples
+    --------
+    See :mod:`gearcm` for a session; ``configs/`` holds the shipped configs.
+    """
     path = Path(path)
     data, raw = _read_toml(path)
     data = apply_overrides(_with_base(path, data), overrides)

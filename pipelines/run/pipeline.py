@@ -61,7 +61,17 @@ from gearcm.pipelines.stages.features import extract_features
 from gearcm.pipelines.stages.importing import import_dataset
 from gearcm.pipelines.stages.simulate import simulate_dataset
 
-__all__ = ["STAGES", "LOCK_FILE", "StageOutcome", "RunOutcome", "run_pipeline", "read_lock", "stage_sections"]
+__all__ = [
+    "HISTORY_FILE",
+    "LOCK_FILE",
+    "STAGES",
+    "RunOutcome",
+    "StageOutcome",
+    "read_lock",
+    "record_evaluation",
+    "run_pipeline",
+    "stage_sections",
+]
 
 STAGES = ("simulate", "features", "evaluate")  # with [recordings]: "import" in place of "simulate"
 DATASET_DIR, FEATURES_DIR, REPORT_DIR = "dataset", "features", "report"
@@ -217,17 +227,53 @@ def run_pipeline(
     db: str | os.PathLike | None = None,
     record: Literal["new", "always", "never"] = "new",
 ) -> RunOutcome:
-    """Bring the run directory up to date with the config (module docstring), and record
-    its evaluation in the history database.
+    """Bring a run directory up to date with a config and record its evaluation: ``gearcm
+    run`` (``record="new"``) and ``gearcm evaluate`` (``record="always"``).
 
-    force: stage names to rerun regardless ("all" for every stage); log: receives one line
-    per decision; progress: ``progress(stage)`` returns a context manager yielding a
-    ``(done, total, name)`` callback, or None for no progress display.
+    Each stage is cached by content (module docstring): it reruns only when its config
+    sections, its upstream artifacts or the package version changed.
 
-    db: the history database (a path or SQLAlchemy URL; default ``OUT/history.sqlite``),
-    opened before the run so that a bad one fails first. record: "new" (``gearcm run``)
-    appends the metrics when the evaluate stage ran, "always" (``gearcm evaluate``) on every
-    run, "never" leaves the history alone."""
+    Parameters
+    ----------
+    config_path : str or Path
+        The TOML run config.
+    out : str or Path, optional
+        The run directory (default ``runs/<run.name>``).
+    overrides : sequence of str
+        ``--set`` assignments ``section.key=value``, applied last.
+    force : sequence of str
+        Stages to rerun regardless: "simulate" (or "import"), "features", "evaluate", "all".
+    executor : ExecutorSpec
+        Where the simulate and features tasks run (local processes or Dask).
+    wait : bool
+        Wait for another run holding ``out`` instead of stopping with a message.
+    log : callable
+        Receives one line per decision (``features: running (features.windows.overlap: ...)``).
+    progress : callable, optional
+        ``progress(stage)`` returns a context manager yielding a ``(done, total, name)``
+        callback; None shows no progress.
+    db : str or path-like, optional
+        The history database, a path or a SQLAlchemy URL (default ``OUT/history.sqlite``),
+        opened before the run so that a bad one fails first.
+    record : {"new", "always", "never"}
+        Append the metrics when the evaluate stage ran, on every run, or never.
+
+    Returns
+    -------
+    RunOutcome
+        Each stage's outcome, the report's paths, and the history run id (or None).
+
+    Raises
+    ------
+    ConfigError, DataError
+        For a bad config, option or input file; the message names the file and field.
+
+    Examples
+    --------
+    ``gearcm.run`` is this function; :mod:`gearcm` shows a session that runs it.
+    """
+    if record not in ("new", "always", "never"):
+        raise ConfigError(f"record: expected 'new', 'always' or 'never', got {record!r}", field="record")
     unknown = [s for s in force if s not in (*STAGES, "import", "all")]
     if unknown:
         raise ConfigError(f"--force: unknown stage {unknown[0]!r}; expected one of {', '.join(STAGES)}, import or all")
