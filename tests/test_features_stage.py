@@ -150,3 +150,29 @@ def test_features_command(dataset, tmp_path: Path):
     assert "windows x" in result.output
     missing = runner.invoke(app, ["features", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")])
     assert missing.exit_code == 1 and "manifest.json" in missing.output and "Traceback" not in missing.output
+
+
+def test_recordings_of_one_window_size_share_one_calculator(dataset, tmp_path: Path):
+    """The wavelet plan is per window size: a worker builds it once, not once per recording,
+    and the features are the same as with a calculator per recording."""
+    from gearcm.pipelines.stages import features as stage
+
+    config_path, data = dataset
+    config, _ = load_config(config_path)
+    stage._calculator.cache_clear()
+    extract_features(data, config.features, tmp_path / "shared", jobs=1)
+    info = stage._calculator.cache_info()
+    frame, _ = read_features(tmp_path / "shared" / "features.parquet")
+    n_recordings = frame["recording_id"].nunique()
+    assert n_recordings == 2 and info.misses == 1 and info.hits == n_recordings - 1
+
+    # the same rows when every recording gets a calculator of its own
+    own = []
+    for item in stage.dataset_inputs(data, stage.read_manifest(data)[0]):
+        stage._calculator.cache_clear()  # a calculator of its own
+        own.extend(stage.recording_features(item, config.features, None))
+    rows = {(r["recording_id"], r["window"]): r for r in own}
+    for record in frame.to_dict("records"):
+        expected = rows[(record["recording_id"], record["window"])]
+        for column in feature_columns(frame):
+            np.testing.assert_equal(record[column], expected[column])

@@ -8,6 +8,7 @@ config's hash and the package version.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -17,7 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from gearcm import __version__
 from gearcm.detect.features import feature_columns
-from gearcm.features.methods import WindowFeatures, WindowSizeError
+from gearcm.features.methods import FeatureParams, WindowFeatures, WindowSizeError
 from gearcm.pipelines.common import atomic_output, section_hash
 from gearcm.pipelines.config import FeaturesSection
 from gearcm.pipelines.errors import BatchFailures, ConfigError, DataError
@@ -82,6 +83,14 @@ def _scenario_columns(recording, path: str = "recording") -> dict[str, object]:
     return columns
 
 
+@functools.lru_cache(maxsize=4)
+def _calculator(params: FeatureParams, sample_rate: float, shaft_frequency: float, teeth: int) -> WindowFeatures:
+    """One WindowFeatures per window size and worker process, shared by its recordings: the
+    embedded-wavelet plan (about 1.5 s for a Table 5 window) is built once per size instead
+    of once per recording. The plan is deterministic, so the features are the same bytes."""
+    return WindowFeatures(params, sample_rate, shaft_frequency, teeth)
+
+
 def recording_features(
     item: RecordingInput, section: FeaturesSection, components_dir: str | None
 ) -> list[dict[str, object]]:
@@ -124,7 +133,7 @@ def _recording_features(item: RecordingInput, section: FeaturesSection, componen
         if not np.all(np.isfinite(angle)):
             raise DataError(f"{item.path}: channel 'shaft_angle' holds NaN or infinite values")
     try:
-        calculator = WindowFeatures(section.params(), signal.sample_rate, shaft, teeth)
+        calculator = _calculator(section.params(), signal.sample_rate, shaft, teeth)
     except WindowSizeError as error:  # the window spec cannot be met at this rate and speed
         field = f"features.windows.{error.field}"
         raise ConfigError(f"{field}: {error}", field=field) from None
