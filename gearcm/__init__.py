@@ -86,7 +86,7 @@ from __future__ import annotations
 
 import importlib
 from importlib.metadata import PackageNotFoundError, version
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 try:
     __version__ = version("gearcm")
@@ -114,39 +114,7 @@ _API = {
     "DataError": ("gearcm.pipelines.errors", "DataError"),
 }
 
-__all__ = [  # the names of _API (tests/test_api.py checks that the two agree)
-    "ConfigError",
-    "DataError",
-    "FeatureParams",
-    "GearcmError",
-    "RunOutcome",
-    "WindowFeatures",
-    "WindowSpec",
-    "__version__",
-    "aggregate_by_recording",
-    "cracked_labels",
-    "evaluate",
-    "feature_sets",
-    "load_config",
-    "make_detector",
-    "physical_groups",
-    "run",
-    "select",
-    "simulate_recording",
-]
-
-if TYPE_CHECKING:
-    from gearcm.detect.detectors import aggregate_by_recording, make_detector
-    from gearcm.detect.evaluation import evaluate
-    from gearcm.detect.features import feature_sets, select
-    from gearcm.detect.groups import cracked_labels, physical_groups
-    from gearcm.features.methods import FeatureParams, WindowFeatures
-    from gearcm.features.windows import WindowSpec
-    from gearcm.pipelines.config import load_config
-    from gearcm.pipelines.errors import ConfigError, DataError, GearcmError
-    from gearcm.pipelines.run.pipeline import RunOutcome
-    from gearcm.pipelines.run.pipeline import run_pipeline as run
-    from gearcm.pipelines.stages.simulate import simulate_recording
+__all__ = ["__version__", *_API]
 
 
 def __getattr__(name: str) -> Any:

@@ -16,13 +16,14 @@ detect_app = typer.Typer(no_args_is_help=True, help="Train, apply and evaluate d
 app.add_typer(detect_app, name="detect")
 
 FeaturesArg = Annotated[Path, typer.Argument(metavar="FEATURES", help="A features table (features.parquet).")]
+DetectConfigOption = Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")]
 
 
 @detect_app.command("train")
 @user_errors
 def detect_train(
     features_table: FeaturesArg,
-    config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
+    config: DetectConfigOption,
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (joblib).")],
     detector: Annotated[str, typer.Option("--detector", help="Detector name, e.g. logistic, threshold.")] = "logistic",
     feature_set: Annotated[
@@ -86,7 +87,7 @@ def detect_apply(
 @user_errors
 def detect_evaluate(
     features_table: FeaturesArg,
-    config: Annotated[Path, typer.Option("--config", "-c", help="Run config whose [detect] table to use.")],
+    config: DetectConfigOption,
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for report.json, report.md, report.html.")],
     dataset: Annotated[Path | None, typer.Option("--dataset", help="The MCAP dataset, for the signal figures.")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel (feature set, detector) tasks.")] = 1,

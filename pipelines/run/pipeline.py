@@ -25,6 +25,7 @@ with a message naming the directory and the holder.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -123,9 +124,9 @@ class RunOutcome:
         """The run's report.html."""
         return self.out / REPORT_DIR / "report.html"
 
-    @property
+    @functools.cached_property
     def report_document(self) -> dict[str, Any]:
-        """The run's report.json: verdict, summary, metrics and provenance."""
+        """The run's report.json: verdict, summary, metrics and provenance (read once)."""
         return json.loads((self.out / REPORT_DIR / "report.json").read_text())
 
     @property
