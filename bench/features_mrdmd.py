@@ -47,17 +47,20 @@ PYDMD_TIMEOUT = 180.0
 PYDMD_TABLE5_LIMIT_GB = 8.0
 
 
-def gear_signal(m: int, seed: int = 0) -> np.ndarray:
-    """(m,) gear-mesh-like acceleration (arbitrary units) sampled at FS."""
+def gear_signal(
+    m: int, seed: int = 0, *, sample_rate: float = FS, shaft_frequency: float = SHAFT_HZ, teeth: int = TEETH
+) -> np.ndarray:
+    """(m,) gear-mesh-like acceleration (arbitrary units); the module's rate, shaft and teeth
+    unless given (Hz, Hz, count), with the 3.2 kHz burst and its 400 /s decay at any rate."""
     rng = np.random.default_rng(seed)
-    t = np.arange(m) / FS
-    ws = 2 * np.pi * SHAFT_HZ
-    wm = TEETH * ws
+    t = np.arange(m) / sample_rate
+    ws = 2 * np.pi * shaft_frequency
+    wm = teeth * ws
     am = 1 + 0.3 * np.cos(ws * t + 0.2) + 0.1 * np.cos(2 * ws * t + 0.7)
     pm = 0.2 * np.sin(ws * t) + 0.05 * np.sin(2 * ws * t + 1.0)
     s = sum(a * am * np.cos(h * (wm * t + pm) + h) for h, a in ((1, 1.0), (2, 0.45), (3, 0.2)))
     s += 0.15 * np.cos(ws * t + 0.4) + 0.05 * np.cos(2 * ws * t)
-    since_rev = t % (1 / SHAFT_HZ)
+    since_rev = t % (1 / shaft_frequency)
     s += 0.6 * np.exp(-since_rev * 400.0) * np.sin(2 * np.pi * 3200.0 * since_rev)
     return s + 0.1 * rng.standard_normal(m)
 

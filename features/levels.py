@@ -27,7 +27,7 @@ Features of one level c (c_k, k = 0..m-1; unit u of the signal):
 - dominant_order = dominant_frequency / f_s                                  [shaft orders]
 - mesh_amplitude = sum_{h=1..H} A(h Z f_s)
 - sideband_amplitude = sum_{h=1..H} sum_{k=1..K_sb} A((h Z - k) f_s) + A((h Z + k) f_s)
-  with A the window-corrected tone amplitude of :func:`features.spectral.tone_amplitudes`,
+  with A the window-corrected tone amplitude of :func:`gearcm.features.spectral.tone_amplitudes`,
   H = mesh_harmonics (3), K_sb = sideband_orders (2); terms at or above Nyquist are left out
   (NaN if none is left)                                                      [u]
 - damage_index = "the change in a level's content once per revolution": with the shaft
@@ -48,9 +48,16 @@ from __future__ import annotations
 import numpy as np
 import scipy.fft as sfft
 
-from .spectral import tone_amplitudes
+from .spectral import ToneAmplitudes
 
-__all__ = ["level_features", "level_feature_names", "hankel_singular_values", "damage_index"]
+__all__ = [
+    "LevelFeatures",
+    "HankelSingularValues",
+    "level_features",
+    "level_feature_names",
+    "hankel_singular_values",
+    "damage_index",
+]
 
 _FEATURES_BEFORE_SV = ("energy", "energy_share", "rms", "kurtosis", "crest_factor")
 _FEATURES_AFTER_SV = (
@@ -96,6 +103,76 @@ def _orthonormal_rows(Y: np.ndarray, passes: int = 2) -> np.ndarray:
     return Q
 
 
+class HankelSingularValues:
+    """:func:`hankel_singular_values` for signals of one length and delay: the FFT size, the
+    starting block and its spectrum are set up once and reused by every call (the numbers
+    are those of the function, bit for bit).
+
+    Parameters
+    ----------
+    n_samples : int
+        Signal length m.
+    delay : int
+        d, 1 <= d <= m; H is d x (m - d + 1).
+    k, block, krylov_depth, seed
+        As :func:`hankel_singular_values`.
+    """
+
+    def __init__(
+        self, n_samples: int, delay: int, k: int = 3, *, block: int | None = None, krylov_depth: int = 4, seed: int = 0
+    ):
+        m, d = int(n_samples), int(delay)
+        if not 1 <= d <= m:
+            raise ValueError(f"delay must be in 1..{m}, got {delay!r}")
+        self.n_samples, self.delay, self.k, self.krylov_depth = m, d, int(k), int(krylov_depth)
+        n = m - d + 1
+        self._small, self._big = min(d, n), max(d, n)
+        b = min(k + 3 if block is None else int(block), self._small)
+        self._fft_size = _fft_len(m)
+        omega = np.random.default_rng(seed).standard_normal((b, self._small))
+        self._start = _orthonormal_rows(omega)
+        self._start_spectrum = sfft.rfft(self._start, self._fft_size, axis=-1)  # the same for every signal
+
+    def __call__(self, signals: np.ndarray) -> np.ndarray:
+        """sigma_1..sigma_k of the Hankel matrix of each row of ``signals`` (..., m): (..., k)."""
+        x = np.atleast_2d(np.asarray(signals, dtype=float))
+        lead = np.asarray(signals).shape[:-1]
+        if x.shape[-1] != self.n_samples:
+            raise ValueError(f"signals: expected {self.n_samples} samples on the last axis, got {x.shape[-1]}")
+        N, small, big = self._fft_size, self._small, self._big
+        out = np.zeros((x.shape[0], self.k))
+        for row, sig in enumerate(x):
+            conj_spectrum = np.conj(sfft.rfft(sig, N))
+
+            # (H v)[i] = sum_j x[i + j] v[j] and (H^T u)[j] = sum_i x[i + j] u[i] are the same
+            # cross-correlation of x with the vector, read over the first d or n lags
+            def corr(spectrum_of_v, length, conj_x=conj_spectrum):
+                product = np.multiply(conj_x, spectrum_of_v, out=spectrum_of_v)
+                return sfft.irfft(np.conj(product, out=product), N, axis=-1)[:, :length]
+
+            basis = [self._start]
+            images = []
+            for step in range(self.krylov_depth):
+                spectrum = self._start_spectrum.copy() if step == 0 else sfft.rfft(basis[-1], N, axis=-1)
+                W = corr(sfft.rfft(corr(spectrum, big), N, axis=-1), small)  # G V
+                images.append(W)
+                if step == self.krylov_depth - 1:
+                    break
+                allv = np.concatenate(basis, axis=0)
+                for _ in range(2):  # full reorthogonalisation
+                    W = W - (W @ allv.T) @ allv
+                nxt = _orthonormal_rows(W)
+                if nxt.shape[0] == 0:
+                    break
+                basis.append(nxt)
+            V = np.concatenate(basis[: len(images)], axis=0)
+            T = V @ np.concatenate(images, axis=0).T
+            lam = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]
+            s = np.sqrt(np.maximum(lam, 0.0))
+            out[row, : min(self.k, s.size)] = s[: self.k]
+        return out.reshape(lead + (self.k,))
+
+
 def hankel_singular_values(
     signals: np.ndarray,
     delay: int,
@@ -116,51 +193,12 @@ def hankel_singular_values(
     vector, q b vectors in all; no d x n matrix is formed. Exact to rounding when H has rank
     < b (a few tones). Ritz values never exceed the true ones; for a flat (white-noise)
     spectrum sigma_1 comes out about 1 % and sigma_3 up to about 6 % low at depth 4. Not normalised (the
-    per-level feature divides by sqrt(d n)).
+    per-level feature divides by sqrt(d n)). For many signals of one size, build a
+    :class:`HankelSingularValues` once.
     """
-    x = np.atleast_2d(np.asarray(signals, dtype=float))
-    lead = np.asarray(signals).shape[:-1]
-    m = x.shape[-1]
-    d = int(delay)
-    if not 1 <= d <= m:
-        raise ValueError(f"delay must be in 1..{m}, got {delay!r}")
-    n = m - d + 1
-    small, big = min(d, n), max(d, n)
-    b = min(k + 3 if block is None else int(block), small)
-    N = _fft_len(m)
-    rng = np.random.default_rng(seed)
-    omega = rng.standard_normal((b, small))
-    out = np.zeros((x.shape[0], k))
-    for row, sig in enumerate(x):
-        Xc = np.conj(sfft.rfft(sig, N))
-
-        # (H v)[i] = sum_j x[i + j] v[j] and (H^T u)[j] = sum_i x[i + j] u[i] are the same
-        # cross-correlation of x with the vector, read over the first d or n lags; this row's
-        # spectrum is bound as a default so the closure cannot see a later row's
-        def corr(v, length, spectrum=Xc):
-            return sfft.irfft(np.conj(spectrum * sfft.rfft(v, N, axis=-1)), N, axis=-1)[:, :length]
-
-        basis = [_orthonormal_rows(omega)]
-        images = []
-        for step in range(krylov_depth):
-            V = basis[-1]
-            W = corr(corr(V, big), small)  # G V
-            images.append(W)
-            if step == krylov_depth - 1:
-                break
-            allv = np.concatenate(basis, axis=0)
-            for _ in range(2):  # full reorthogonalisation
-                W = W - (W @ allv.T) @ allv
-            nxt = _orthonormal_rows(W)
-            if nxt.shape[0] == 0:
-                break
-            basis.append(nxt)
-        V = np.concatenate(basis[: len(images)], axis=0)
-        T = V @ np.concatenate(images, axis=0).T
-        lam = np.linalg.eigvalsh(0.5 * (T + T.T))[::-1]
-        s = np.sqrt(np.maximum(lam, 0.0))
-        out[row, : min(k, s.size)] = s[:k]
-    return out.reshape(lead + (k,))
+    x = np.asarray(signals, dtype=float)
+    plan = HankelSingularValues(x.shape[-1], delay, k, block=block, krylov_depth=krylov_depth, seed=seed)
+    return plan(x)
 
 
 def damage_index(component: np.ndarray, sample_rate: float, shaft_frequency: float, bins: int = 64) -> np.ndarray:
@@ -202,6 +240,113 @@ def _dominant_frequency(c: np.ndarray, sample_rate: float) -> np.ndarray:
     return out
 
 
+class LevelFeatures:
+    """Per-level features (module docstring) of (L, m) decompositions of one window size.
+
+    The per-size work (the tone-amplitude basis, the Hankel singular values' FFT size and
+    starting block) is done once, so that every window of a record reuses it; the numbers
+    are those of :func:`level_features`.
+
+    Parameters
+    ----------
+    n_samples : int
+        Window length m, samples.
+    sample_rate, shaft_frequency : float
+        Hz.
+    teeth : int
+        Z of the gear on the monitored shaft.
+    method : str
+        Key prefix ("wavelet", "mrdmd", ...).
+    singular_values : int
+        K, leading singular values kept (sv1..svK).
+    delay : int, optional
+        d of the per-level embedding (the Table 5 delay); None: (m + 1) // 2.
+    last_label : str, optional
+        Label of the last row ("approx", "residual"); None: its level number.
+    mesh_harmonics, sideband_orders, angle_bins : int
+        H, K_sb and B of the module docstring.
+    """
+
+    def __init__(
+        self,
+        n_samples: int,
+        sample_rate: float,
+        shaft_frequency: float,
+        teeth: int,
+        *,
+        method: str,
+        singular_values: int = 3,
+        delay: int | None = None,
+        last_label: str | None = None,
+        mesh_harmonics: int = 3,
+        sideband_orders: int = 2,
+        angle_bins: int = 64,
+    ):
+        m = int(n_samples)
+        self.n_samples, self.sample_rate, self.shaft_frequency = m, float(sample_rate), float(shaft_frequency)
+        self.method, self.singular_values, self.last_label = method, int(singular_values), last_label
+        self.delay = (m + 1) // 2 if delay is None else int(delay)
+        self.angle_bins = int(angle_bins)
+        mesh_f = np.arange(1, mesh_harmonics + 1) * teeth * shaft_frequency
+        ks = np.arange(1, sideband_orders + 1) * shaft_frequency
+        sb_f = np.r_[(mesh_f[:, None] - ks).ravel(), (mesh_f[:, None] + ks).ravel()]
+        self._n_mesh = mesh_f.size
+        self._tones = ToneAmplitudes(m, sample_rate, np.r_[mesh_f, sb_f])
+        self._hankel = HankelSingularValues(m, self.delay, self.singular_values)
+
+    def __call__(self, components: np.ndarray) -> dict[str, float]:
+        """Feature dict of ``components`` (L, m), keys in :func:`level_feature_names` order."""
+        c = np.asarray(components, dtype=float)
+        if c.ndim != 2 or c.shape[1] != self.n_samples:
+            raise ValueError(f"components must be (levels, {self.n_samples}), got shape {c.shape}")
+        L, m = c.shape
+        d = self.delay
+        sample_rate, shaft_frequency = self.sample_rate, self.shaft_frequency
+        labels = _labels(L, self.last_label)
+
+        sq = c * c
+        energy = sq.sum(axis=1) / sample_rate
+        total = energy.sum()
+        share = energy / total if total > 0 else np.full(L, np.nan)
+        ms = sq.mean(axis=1)
+        rms = np.sqrt(ms)
+        centred = c - c.mean(axis=1, keepdims=True)
+        m2 = np.mean(centred**2, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            kurt = np.where(m2 > 0, np.mean(centred**4, axis=1) / m2**2, np.nan)
+            crest = np.where(rms > 0, np.max(np.abs(c), axis=1) / rms, np.nan)
+        sv = self._hankel(c) / np.sqrt(d * (m - d + 1))
+        dom = _dominant_frequency(c, sample_rate)
+
+        amps = self._tones(c)
+        mesh_amp = amps[:, : self._n_mesh]
+        sb_amp = amps[:, self._n_mesh :]
+
+        def _nansum(a):
+            ok = np.isfinite(a)
+            return np.where(ok.any(axis=1), np.where(ok, a, 0.0).sum(axis=1), np.nan)
+
+        mesh_sum, sb_sum = _nansum(mesh_amp), _nansum(sb_amp)
+        dmg = damage_index(c, sample_rate, shaft_frequency, self.angle_bins)
+
+        out: dict[str, float] = {}
+        for i, lab in enumerate(labels):
+            p = f"{self.method}.{lab}."
+            out[p + "energy"] = float(energy[i])
+            out[p + "energy_share"] = float(share[i])
+            out[p + "rms"] = float(rms[i])
+            out[p + "kurtosis"] = float(kurt[i])
+            out[p + "crest_factor"] = float(crest[i])
+            for j in range(self.singular_values):
+                out[p + f"sv{j + 1}"] = float(sv[i, j])
+            out[p + "dominant_frequency"] = float(dom[i])
+            out[p + "dominant_order"] = float(dom[i] / shaft_frequency)
+            out[p + "mesh_amplitude"] = float(mesh_sum[i])
+            out[p + "sideband_amplitude"] = float(sb_sum[i])
+            out[p + "damage_index"] = float(dmg[i])
+        return out
+
+
 def level_features(
     components: np.ndarray,
     sample_rate: float,
@@ -219,56 +364,22 @@ def level_features(
     """Per-level feature dict of a (L, m) decomposition (module docstring).
 
     sample_rate, shaft_frequency in Hz; teeth Z; method: key prefix ("wavelet", "mrdmd",
-    ...); delay: d of the per-level embedding (Table 5 delay; None: (m + 1) // 2).
+    ...); delay: d of the per-level embedding (Table 5 delay; None: (m + 1) // 2). For many
+    windows of one size, build a :class:`LevelFeatures` once.
     """
     c = np.asarray(components, dtype=float)
     if c.ndim != 2:
         raise ValueError(f"components must be (levels, m), got shape {c.shape}")
-    L, m = c.shape
-    d = (m + 1) // 2 if delay is None else int(delay)
-    labels = _labels(L, last_label)
-
-    sq = c * c
-    energy = sq.sum(axis=1) / sample_rate
-    total = energy.sum()
-    share = energy / total if total > 0 else np.full(L, np.nan)
-    ms = sq.mean(axis=1)
-    rms = np.sqrt(ms)
-    centred = c - c.mean(axis=1, keepdims=True)
-    m2 = np.mean(centred**2, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        kurt = np.where(m2 > 0, np.mean(centred**4, axis=1) / m2**2, np.nan)
-        crest = np.where(rms > 0, np.max(np.abs(c), axis=1) / rms, np.nan)
-    sv = hankel_singular_values(c, d, singular_values) / np.sqrt(d * (m - d + 1))
-    dom = _dominant_frequency(c, sample_rate)
-
-    mesh_f = np.arange(1, mesh_harmonics + 1) * teeth * shaft_frequency
-    ks = np.arange(1, sideband_orders + 1) * shaft_frequency
-    sb_f = np.r_[(mesh_f[:, None] - ks).ravel(), (mesh_f[:, None] + ks).ravel()]
-    amps = tone_amplitudes(c, sample_rate, np.r_[mesh_f, sb_f])
-    mesh_amp = amps[:, : mesh_f.size]
-    sb_amp = amps[:, mesh_f.size :]
-
-    def _nansum(a):
-        ok = np.isfinite(a)
-        return np.where(ok.any(axis=1), np.where(ok, a, 0.0).sum(axis=1), np.nan)
-
-    mesh_sum, sb_sum = _nansum(mesh_amp), _nansum(sb_amp)
-    dmg = damage_index(c, sample_rate, shaft_frequency, angle_bins)
-
-    out: dict[str, float] = {}
-    for i, lab in enumerate(labels):
-        p = f"{method}.{lab}."
-        out[p + "energy"] = float(energy[i])
-        out[p + "energy_share"] = float(share[i])
-        out[p + "rms"] = float(rms[i])
-        out[p + "kurtosis"] = float(kurt[i])
-        out[p + "crest_factor"] = float(crest[i])
-        for j in range(singular_values):
-            out[p + f"sv{j + 1}"] = float(sv[i, j])
-        out[p + "dominant_frequency"] = float(dom[i])
-        out[p + "dominant_order"] = float(dom[i] / shaft_frequency)
-        out[p + "mesh_amplitude"] = float(mesh_sum[i])
-        out[p + "sideband_amplitude"] = float(sb_sum[i])
-        out[p + "damage_index"] = float(dmg[i])
-    return out
+    return LevelFeatures(
+        c.shape[1],
+        sample_rate,
+        shaft_frequency,
+        teeth,
+        method=method,
+        singular_values=singular_values,
+        delay=delay,
+        last_label=last_label,
+        mesh_harmonics=mesh_harmonics,
+        sideband_orders=sideband_orders,
+        angle_bins=angle_bins,
+    )(c)

@@ -21,6 +21,8 @@ import numpy as np
 from .windows import WindowSpec, tile_windows, window_size
 
 if TYPE_CHECKING:
+    from .levels import LevelFeatures
+    from .spectral import ToneAmplitudes
     from .wavelet import EmbeddedWaveletPlan
 
 __all__ = ["FEATURE_METHODS", "FeatureParams", "WindowFeatures", "WindowSizeError"]
@@ -135,7 +137,11 @@ class WindowFeatures:
                 f"{spec.delay_revolutions:g} revolutions give a delay of "
                 f"{self.delay} samples at {sample_rate:g} Hz and {shaft_frequency:g} Hz shaft speed; expected >= 1",
             )
-        self._wavelet_plan: EmbeddedWaveletPlan | None = None  # built on first use: about 1 s per size
+        # per-size work, built on first use and shared by every window: the wavelet plan
+        # (about 1 s), the DFT bases of the tone amplitudes, the Hankel Lanczos set-up
+        self._wavelet_plan: EmbeddedWaveletPlan | None = None
+        self._level_calculators: dict[str, LevelFeatures] = {}
+        self._fourier_tones: ToneAmplitudes | None = None
         if "wavelet" in params.methods:
             from .wavelet import max_levels
 
@@ -172,6 +178,9 @@ class WindowFeatures:
         components : dict of str to ndarray
             Per decomposition ("mrdmd", "wavelet"), its level components, shape (L, length).
         """
+        window = np.asarray(window, dtype=np.float64)
+        if window.shape != (self.length,):
+            raise ValueError(f"window: expected shape ({self.length},), got {window.shape}")
         p = self.params
         values: dict[str, float] = {}
         components: dict[str, np.ndarray] = {}
@@ -200,9 +209,14 @@ class WindowFeatures:
             components["wavelet"] = stack
             values.update(self._level_features(stack, "wavelet", "approx"))
         if "fourier" in p.methods:
-            from .spectral import fourier_features
+            from .spectral import ToneAmplitudes, fourier_features, fourier_frequencies
 
-            values.update(fourier_features(window, self.sample_rate, self.shaft_frequency, self.teeth))
+            if self._fourier_tones is None:
+                frequencies = fourier_frequencies(self.shaft_frequency, self.teeth)
+                self._fourier_tones = ToneAmplitudes(self.length, self.sample_rate, frequencies)
+            values.update(
+                fourier_features(window, self.sample_rate, self.shaft_frequency, self.teeth, tones=self._fourier_tones)
+            )
         if "tsa" in p.methods and shaft_angle is not None:
             from .indicators import gear_condition_indicators
             from .tsa import OrderFilter, TSAParams, time_synchronous_average
@@ -224,18 +238,20 @@ class WindowFeatures:
         return values, components
 
     def _level_features(self, stack: np.ndarray, method: str, last_label: str) -> dict[str, float]:
-        from .levels import level_features
+        if method not in self._level_calculators:
+            from .levels import LevelFeatures
 
-        return level_features(
-            stack,
-            self.sample_rate,
-            self.shaft_frequency,
-            self.teeth,
-            method=method,
-            singular_values=self.params.singular_values,
-            delay=self.delay,
-            last_label=last_label,
-        )
+            self._level_calculators[method] = LevelFeatures(
+                self.length,
+                self.sample_rate,
+                self.shaft_frequency,
+                self.teeth,
+                method=method,
+                singular_values=self.params.singular_values,
+                delay=self.delay,
+                last_label=last_label,
+            )
+        return self._level_calculators[method](stack)
 
     def windows(
         self, signal: np.ndarray, shaft_angle: np.ndarray | None = None

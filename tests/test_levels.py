@@ -124,3 +124,20 @@ def test_damage_index_rises_with_a_once_per_revolution_transient():
     # an asynchronous burst train (period 250 samples, not a revolution) does not
     async_ = 4.0 * np.exp(-0.5 * (((k % 250) - 100) / 2.0) ** 2) * np.sin(2 * np.pi * 0.25 * k)
     assert damage_index(noise + async_, FS, F_SHAFT) < 0.6 * hit
+
+
+def test_level_features_reused_for_many_windows():
+    """One LevelFeatures for many stacks of a size gives each stack's own features: nothing
+    of one call (the Lanczos start, the tone basis) leaks into the next."""
+    from gearcm.features.levels import LevelFeatures
+
+    rng = np.random.default_rng(3)
+    stacks = [np.stack([tone(512, 1 + i), tone(100), rng.standard_normal(M)]) for i in range(3)]
+    calc = LevelFeatures(M, FS, F_SHAFT, Z, method="wavelet", delay=3000, last_label="approx")
+    for stack in stacks[::-1] + stacks:
+        assert calc(stack) == features(stack, last_label="approx")
+    # the mesh tone of amplitude a reads a (window-corrected amplitude) and sv1 = a / 2
+    assert calc(stacks[2])["wavelet.1.mesh_amplitude"] == pytest.approx(3.0, rel=1e-9)
+    assert calc(stacks[2])["wavelet.1.sv1"] == pytest.approx(1.5, rel=1e-3)
+    with pytest.raises(ValueError, match=f"components must be \\(levels, {M}\\)"):
+        calc(stacks[0][:, :-1])

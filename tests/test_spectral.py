@@ -69,3 +69,23 @@ def test_harmonics_above_nyquist_read_nan():
     f = fourier_features(tone(500.0, 1.0), FS, 25.0, 80, harmonics=3, sidebands=1)  # 2000, 4000, 6000 Hz
     assert np.isfinite(f["fourier.2.mesh"])
     assert np.isnan(f["fourier.3.mesh"]) and np.isnan(f["fourier.3.sideband_sum"])
+
+
+def test_tone_amplitudes_reused_basis():
+    """A ToneAmplitudes built once reads every signal of its length as tone_amplitudes does,
+    and fourier_features refuses one built for other frequencies."""
+    from gearcm.features.spectral import ToneAmplitudes, fourier_frequencies
+
+    freqs = np.array([50.0, 120.0, 6000.0])
+    tones = ToneAmplitudes(M, FS, freqs)
+    for amp in (1.0, 0.25):
+        x = tone(120.0, amp) + tone(50.0, 2 * amp)
+        np.testing.assert_array_equal(tones(x), tone_amplitudes(x, FS, freqs))
+        assert tones(x)[:2] == pytest.approx([2 * amp, amp], rel=1e-9) and np.isnan(tones(x)[2])
+    with pytest.raises(ValueError, match="expected 10000 samples"):
+        tones(np.zeros(M - 1))
+    x = tone(200.0, 1.0) + tone(210.0, 0.1)
+    right = ToneAmplitudes(M, FS, fourier_frequencies(10.0, 20))
+    assert fourier_features(x, FS, 10.0, 20, tones=right) == fourier_features(x, FS, 10.0, 20)
+    with pytest.raises(ValueError, match="tones: built for another"):
+        fourier_features(x, FS, 10.0, 20, tones=tones)
