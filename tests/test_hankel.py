@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import gearcm.features.hankel as hankel
-from gearcm.features.hankel import HankelOperator, accumulate_exponential_sums
+from gearcm.features.hankel import HankelOperator, accumulate_exponential_sums, accumulate_exponential_sums_many
 
 SETTINGS = settings(max_examples=60, deadline=None)
 
@@ -151,6 +151,98 @@ def test_gram_of_contiguous_block_is_lagged_autocorrelation():
     np.testing.assert_allclose(G, 0.5 * d * np.cos(w * (i - j)) + tail, atol=1e-11)
 
 
+@SETTINGS
+@given(problems(max_m=160), st.data())
+def test_progression_grams_of_many_nodes_match_dense(prob, data):
+    """Grams of several progressions at once (the nodes of one mrDMD level): each equals the
+    explicit H[:, c]^T H[:, c] of its own columns, whether its sums were slid in from the
+    previous progression (adjacent starts, equal steps) or started afresh."""
+    s, d, _ = prob
+    D = dense_hankel(s, d)
+    n = D.shape[1]
+    k = data.draw(st.integers(1, 6))
+    starts = np.sort(np.array(data.draw(st.lists(st.integers(0, n - 1), min_size=k, max_size=k))))
+    steps = np.array(data.draw(st.lists(st.sampled_from([1, 2, 3, 7]), min_size=k, max_size=k)))
+    counts = np.array([data.draw(st.integers(0, (n - 1 - a) // st_ + 1)) for a, st_ in zip(starts, steps, strict=True)])
+    G = HankelOperator(s, d).progression_grams(starts, steps, counts)
+    assert G.shape == (k, max(counts.max(), 0), max(counts.max(), 0))
+    scale = (s**2).sum() + 1
+    for q in range(k):
+        c = starts[q] + steps[q] * np.arange(counts[q])
+        np.testing.assert_allclose(G[q, : counts[q], : counts[q]], D[:, c].T @ D[:, c], atol=1e-12 * scale)
+        assert not G[q, counts[q] :].any() and not G[q, :, counts[q] :].any()
+
+
+def test_progression_grams_slide_across_many_adjacent_nodes():
+    """A level of 128 adjacent nodes (step 3, d >> step): the sums slide from node to node over
+    thousands of updates and stay as accurate as fresh sums (refreshes bound the drift)."""
+    rng = np.random.default_rng(3)
+    s = 2.0 + rng.standard_normal(3000)  # an offset makes the running sums large
+    d = 900
+    n = s.size - d + 1
+    starts = np.arange(0, n - 16, 16)
+    steps = np.full(starts.size, 3)
+    counts = np.full(starts.size, 6)
+    G = HankelOperator(s, d).progression_grams(starts, steps, counts)
+    D = dense_hankel(s, d)
+    for q in range(starts.size):
+        c = starts[q] + 3 * np.arange(6)
+        ref = D[:, c].T @ D[:, c]
+        np.testing.assert_allclose(G[q], ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+@SETTINGS
+@given(problems(max_m=90), st.data())
+def test_rmatvec_groups_match_dense(prob, data):
+    """Each group's columns against its own vectors: H[:, cols_g]^T V_g^T, zeros beyond |V_g|."""
+    s, d, rng = prob
+    D = dense_hankel(s, d)
+    n = D.shape[1]
+    sizes = data.draw(st.lists(st.integers(0, 20), min_size=1, max_size=4))
+    nvec = data.draw(st.lists(st.integers(0, 3), min_size=len(sizes), max_size=len(sizes)))
+    cols = rng.integers(0, n, sum(sizes))
+    col_ptr = np.concatenate([[0], np.cumsum(sizes)])
+    vec_ptr = np.concatenate([[0], np.cumsum(nvec)])
+    V = rng.standard_normal((vec_ptr[-1], d)) + 1j * rng.standard_normal((vec_ptr[-1], d))
+    got = HankelOperator(s, d).rmatvec_groups(cols, col_ptr, V, vec_ptr)
+    assert got.shape == (cols.size, max(nvec))
+    scale = np.abs(s).max() * d * 4
+    for g in range(len(sizes)):
+        rows = slice(col_ptr[g], col_ptr[g + 1])
+        ref = D[:, cols[rows]].T @ V[vec_ptr[g] : vec_ptr[g + 1]].T
+        np.testing.assert_allclose(got[rows, : nvec[g]], ref, atol=1e-12 * scale)
+        assert not got[rows, nvec[g] :].any()
+    real = HankelOperator(s, d).rmatvec_groups(cols, col_ptr, V.real, vec_ptr)
+    np.testing.assert_allclose(real, got.real, atol=1e-12 * scale)  # real vectors, real products
+
+
+@SETTINGS
+@given(problems(max_m=50), st.data())
+def test_exponential_sums_of_many_modes_match_dense(prob, data):
+    """Modes with their own widths and offsets (decaying ones four at a time, growing ones alone,
+    several at one offset): the sums equal the explicit anti-diagonal sums of each block."""
+    s, d, rng = prob
+    n = s.size - d + 1
+    k = data.draw(st.integers(1, 9))
+    off = np.array([data.draw(st.integers(0, n - 1)) for _ in range(k)])
+    if data.draw(st.booleans()):
+        off[:] = off[0]  # the modes of one node share its offset
+    w = np.array([data.draw(st.integers(0, n - o)) for o in off])
+    mod = np.exp(rng.uniform(-0.2, 0.2 if data.draw(st.booleans()) else 0.0, k))
+    z = mod * np.exp(1j * rng.uniform(-np.pi, np.pi, k))
+    c = rng.standard_normal(k) + 1j * rng.standard_normal(k)
+    phi = rng.standard_normal((k, d)) + 1j * rng.standard_normal((k, d))
+    M = np.zeros((d, n), dtype=complex)
+    for r in range(k):
+        M[:, off[r] : off[r] + w[r]] += np.outer(phi[r], c[r] * z[r] ** np.arange(w[r]))
+    ref = antidiagonal_mean(M) * HankelOperator(s, d).anti_diagonal_counts()
+    out_re, out_im = np.zeros(s.size), np.zeros(s.size)
+    accumulate_exponential_sums_many(
+        out_re, out_im, np.ascontiguousarray(phi.real), np.ascontiguousarray(phi.imag), c, z, w, off
+    )
+    np.testing.assert_allclose(out_re + 1j * out_im, ref, atol=1e-11 * (1 + np.abs(M).max()) * k * min(d, n))
+
+
 # ----------------------------------------------------------------------------- averaging
 
 
@@ -254,6 +346,16 @@ def test_invalid_inputs():
     H = HankelOperator(np.arange(10.0), 4)
     with pytest.raises(IndexError):
         H.columns([7])
+    with pytest.raises(IndexError):
+        H.progression_grams([5], [1], [3])  # columns 5..7, n = 7
+    with pytest.raises(ValueError, match="steps"):
+        H.progression_grams([0], [0], [2])
+    with pytest.raises(ValueError, match="offsets"):
+        H.rmatvec_groups([0, 1], [0, 1], np.ones((1, 4)), [0, 1])
+    with pytest.raises(ValueError, match="outside"):
+        accumulate_exponential_sums_many(
+            np.zeros(10), np.zeros(10), np.ones((1, 4)), np.ones((1, 4)), [1], [0.5], [5], [3]
+        )
     with pytest.raises(IndexError):
         H.gram([-1, 2])
     with pytest.raises(TypeError):

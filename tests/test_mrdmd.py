@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
 import gearcm.features.hankel as hankel
+import gearcm.features.mrdmd as mrdmd_module
 from gearcm.features.mrdmd import (
     SIGMA_RTOL,
     MrDMDParams,
@@ -357,6 +358,161 @@ def test_result_structure_and_reporting():
             assert node.dt_sub == pytest.approx(node.step * dt)
     assert not res.residual.flags.writeable
     assert res.max_imag < 1e-10
+
+
+# ----------------------------------------------------------------------------- batched evaluation
+
+BATCHED_CASES = {
+    # name: (m, d, params, module constants to override, (which records keep explicit vectors,
+    # which correlation methods run)); every node on the snapshot route
+    "defaults-long-delay": (1500, 700, MrDMDParams(levels=6), {}, ({True}, {"direct"})),
+    "fixed-rank-projected-nf2": (
+        1500,
+        300,
+        MrDMDParams(levels=6, rank=5, exact=False, nyquist_factor=2),
+        {},
+        ({True}, {"direct"}),
+    ),
+    "max-cycles-3": (1700, 250, MrDMDParams(levels=5, max_cycles=3), {}, ({True}, {"direct"})),
+    # no explicit vectors kept: every mode formed from Hankel columns, one node per chunk
+    "nothing-stored-small-chunks": (
+        1500,
+        700,
+        MrDMDParams(levels=6),
+        {"_STORED_BYTES": 0, "_CHUNK_BYTES": 0},
+        ({False}, {"direct"}),
+    ),
+    # explicit vectors for the first levels only (room for 5), the deeper ones substituted
+    "stored-prefix": (1500, 700, MrDMDParams(levels=6), {"_STORED_BYTES": 16 * 700 * 5}, ({True, False}, {"direct"})),
+    # every correlation with the descendants by FFT instead of direct dot products
+    "fft-correlations": (1500, 700, MrDMDParams(levels=6), {"hankel._EXPLICIT_LIMIT": 0}, ({True}, {"fft"})),
+}
+
+
+def _override(monkeypatch, constants):
+    for name, value in constants.items():
+        module, attr = (hankel, name.split(".")[1]) if name.startswith("hankel.") else (mrdmd_module, name)
+        monkeypatch.setattr(module, attr, value)
+
+
+def _forbid_per_node(monkeypatch):
+    def per_node(*args, **kwargs):
+        raise AssertionError("the node-by-node path was used")
+
+    monkeypatch.setattr(mrdmd_module, "_mrdmd_per_node", per_node)
+
+
+def _spy(monkeypatch):
+    """Which records keep explicit vectors, and which correlation methods run."""
+    seen: dict[str, set] = {"stored": set(), "corr": set()}
+    push, direct = mrdmd_module._BatchedTree._push_record, mrdmd_module._column_correlations
+    fft = hankel.HankelOperator.rmatvec_cols
+
+    def spy_push(self, lv, j0, j1, fit, corr, stored, store_first):
+        seen["stored"].add(bool(stored))
+        return push(self, lv, j0, j1, fit, corr, stored, store_first)
+
+    def spy_direct(*args):
+        seen["corr"].add("direct")
+        return direct(*args)
+
+    def spy_fft(self, *args):
+        seen["corr"].add("fft")
+        return fft(self, *args)
+
+    monkeypatch.setattr(mrdmd_module._BatchedTree, "_push_record", spy_push)
+    monkeypatch.setattr(mrdmd_module, "_column_correlations", spy_direct)
+    monkeypatch.setattr(hankel.HankelOperator, "rmatvec_cols", spy_fft)
+    return seen
+
+
+@pytest.mark.parametrize("name", list(BATCHED_CASES))
+def test_batched_levels_match_dense_reference(name, monkeypatch):
+    """The level-batched evaluation (module doc) against the explicit-matrix SVD reference,
+    with its storage, chunking and correlation choices forced each way."""
+    m, d, params, constants, (stored, methods) = BATCHED_CASES[name]
+    dt = 1e-3
+    s = noisy_signal(m, dt, seed=len(name))
+    ref = mrdmd_dense(s, d, dt, params)
+    assert sum(lv.frequency.size > 0 for lv in ref.levels) >= 2
+    for lv in ref.levels:  # no eigenvalue on a cut-off (the comparison must be well posed)
+        for node in lv.nodes:
+            if node.rank:
+                assert np.abs(np.abs(node.omega) / (2 * np.pi * node.rho) - 1).min() > 1e-6
+    _override(monkeypatch, constants)
+    _forbid_per_node(monkeypatch)
+    seen = _spy(monkeypatch)
+    ours = mrdmd(s, d, dt, params)
+    assert seen == {"stored": stored, "corr": methods}  # the case exercises what it names
+    scale = np.abs(s).max()
+    compare(ours, ref, scale)
+    np.testing.assert_allclose(ours.components.sum(axis=0) + ours.residual, s, atol=1e-12 * scale)
+
+
+def test_batched_levels_match_the_node_by_node_path_on_a_full_tree():
+    """255 nodes, gear-like signal, defaults: too large for the dense reference, so against the
+    depth-first node-by-node evaluation (itself checked against the dense one above): the same
+    nodes, ranks and slow modes, and the same components."""
+    fs = 10_000.0
+    m, d = 6_000, 1_500
+    t = np.arange(m) / fs
+    rng = np.random.default_rng(4)
+    shaft = 2 * np.pi * 25 * t
+    s = (1 + 0.3 * np.cos(shaft)) * np.cos(20 * shaft + 0.2 * np.sin(shaft)) + 0.2 * np.cos(shaft)
+    s += 0.4 * np.exp(-(t % 0.04) * 300) * np.sin(2 * np.pi * 1_300 * t) + 0.1 * rng.standard_normal(m)
+    params = MrDMDParams(levels=8)
+    with pytest.MonkeyPatch.context() as mp:
+        seen = _spy(mp)
+        ours = mrdmd(s, d, 1 / fs, params)
+    # explicit vectors kept for all levels with descendants (79 KB each); FFT correlations
+    # for the wide top nodes, direct dot products below
+    assert seen == {"stored": {True}, "corr": {"direct", "fft"}}
+    theirs = mrdmd_module._mrdmd_per_node(hankel.HankelOperator(s, d), 1 / fs, params)
+    scale = np.abs(s).max()
+    compare(ours, theirs, scale)
+    assert sum(node.n_slow > 0 for lv in ours.levels for node in lv.nodes) >= 50  # many nodes take modes
+    np.testing.assert_allclose(ours.residual, theirs.residual, atol=1e-10 * scale)
+
+
+def test_node_by_node_path_serves_the_routes_the_batches_do_not():
+    """solver="svd" and trees with covariance-route nodes go node by node; the snapshot route is batched."""
+    s = noisy_signal(700, 1e-3, seed=3)
+    calls = []
+    original = mrdmd_module._mrdmd_per_node
+
+    def per_node(*args):
+        calls.append(args[2])
+        return original(*args)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(mrdmd_module, "_mrdmd_per_node", per_node)
+        mrdmd(s, 100, 1e-3, MrDMDParams(levels=4))
+        assert calls == []
+        mrdmd(s, 100, 1e-3, MrDMDParams(levels=4, solver="svd"))
+        mrdmd(s, 40, 1e-3, MrDMDParams(levels=4, rank=8, nyquist_factor=None))  # root: p = 660 > d
+        assert [c.solver for c in calls] == ["svd", "snapshots"]
+
+
+def test_batched_pivoted_least_squares_matches_the_per_node_solver():
+    """The batched pivoted-QR kernel gives `_lstsq_qr`'s basic solution: the least-squares
+    solution for full rank, and for rank-deficient systems a minimal-residual solution that is
+    zero on the columns pivoted out."""
+    rng = np.random.default_rng(8)
+    for trial in range(300):
+        k, r = int(rng.integers(1, 10)), int(rng.integers(1, 9))
+        A = rng.standard_normal((k, r)) + 1j * rng.standard_normal((k, r))
+        if trial % 3 == 0 and r > 2:
+            A[:, -1] = (0.3 - 2j) * A[:, 0] + 0.5 * A[:, 1]  # exactly dependent column
+        if trial % 5 == 0:
+            A *= np.logspace(0, -9, r)[None, :]
+        x = rng.standard_normal(k) + 1j * rng.standard_normal(k)
+        got = np.zeros((1, r), dtype=complex)
+        mrdmd_module._lstsq_pivoted(A[None].copy(), x[None].copy(), got)
+        ref = mrdmd_module._lstsq_qr(A, x)
+        np.testing.assert_allclose(got[0], ref, atol=1e-10 * (1 + np.abs(ref).max()))
+        best = np.linalg.lstsq(A, x, rcond=None)[0]
+        res_best = np.linalg.norm(A @ best - x)
+        assert np.linalg.norm(A @ got[0] - x) <= res_best + 1e-10 * (1 + np.linalg.norm(x))
 
 
 # ----------------------------------------------------------------------------- PyDMD
