@@ -11,7 +11,8 @@ RSS is separate and both see the same machine state. Goals:
 2. one Table 5 window (30 Hz shaft at 66,666.67 Hz: 48,333 samples, delay 33,333), all
    methods, one core, warm (second call), and the process's peak RSS;
 3. the real-time factor on one core: a 60 s gear-like recording at 25.6 kHz with a 30 Hz
-   shaft (32 teeth), the default ``[features]`` (windows of 27,800 samples, 50 % overlap);
+   shaft (32 teeth), the default ``[features]`` (windows of 27,800 samples, 50 % overlap),
+   and the same without the Hankel singular values (``singular_values = 0``);
 5. the same numbers: every feature column of goals 1 and 3, old against new, as the largest
    relative difference |a - b| / max(|a|, |b|) (NaN where both are NaN counts as equal).
 """
@@ -33,11 +34,13 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 TABLE5 = dict(sample_rate=200e3 / 3, shaft_frequency=30.0, teeth=32)
 REALTIME = dict(sample_rate=25_600.0, shaft_frequency=30.0, teeth=32)
+FEATURE_PREFIXES = ("mrdmd", "wavelet", "fourier", "gcm", "emd")
 GOALS = {
     "paper": ("1. paper features, 144 windows, 2 workers", "s", 10.0),
     "window": ("2. one Table 5 window, 1 core", "s", 0.15),
     "window_rss": ("2. peak RSS of that process", "MB", 500.0),
     "realtime": ("3. real-time factor, 60 s at 25.6 kHz, 1 core", "x", 5.0),
+    "realtime_nosv": ("3. the same with singular_values = 0", "x", 5.0),
 }
 
 
@@ -71,7 +74,7 @@ def child_window() -> dict:
     return {"window": min(times), "window_first": first, "window_rss": rss, "length": calc.length}
 
 
-def child_realtime(seconds: float, table_path: str) -> dict:
+def child_realtime(seconds: float, table_path: str, singular_values: int = 3) -> dict:
     from threadpoolctl import threadpool_limits
 
     from gearcm.features import FeatureParams, WindowFeatures
@@ -79,11 +82,13 @@ def child_realtime(seconds: float, table_path: str) -> dict:
     x, angle = _signal(seconds, **REALTIME)
     with threadpool_limits(limits=1):
         started = time.perf_counter()
-        calc = WindowFeatures(FeatureParams(), REALTIME["sample_rate"], REALTIME["shaft_frequency"], REALTIME["teeth"])
+        params = FeatureParams(singular_values=singular_values)
+        calc = WindowFeatures(params, REALTIME["sample_rate"], REALTIME["shaft_frequency"], REALTIME["teeth"])
         table = calc.table(x, angle)
         elapsed = time.perf_counter() - started
     table.to_parquet(table_path)
-    return {"realtime": seconds / elapsed, "realtime_s": elapsed, "windows": len(table)}
+    key = "realtime" if singular_values == 3 else "realtime_nosv"
+    return {key: seconds / elapsed, "windows": len(table)}
 
 
 def _python(argv: list[str], old: bool, what: str) -> str:
@@ -121,7 +126,7 @@ def largest_difference(old_path: Path, new_path: Path) -> tuple[float, str, int]
         raise SystemExit(f"{old_path} and {new_path} differ in their columns or rows")
     worst, where, count = 0.0, "", 0
     for column in old.columns:
-        if "." not in column or not np.issubdtype(old[column].dtype, np.number):
+        if column.split(".")[0] not in FEATURE_PREFIXES:
             continue
         a, b = old[column].to_numpy(float), new[column].to_numpy(float)
         both_nan = np.isnan(a) & np.isnan(b)
@@ -147,7 +152,8 @@ def main() -> int:
         print(json.dumps(child_window()))
         return 0
     if args.child == "realtime":
-        print(json.dumps(child_realtime(float(args.child_args[0]), args.child_args[1])))
+        seconds, path, singular_values = args.child_args
+        print(json.dumps(child_realtime(float(seconds), path, int(singular_values))))
         return 0
 
     seconds = 10.0 if args.quick else 60.0
@@ -159,13 +165,16 @@ def main() -> int:
             print(f"[{version}] one Table 5 window ...", flush=True)
             results[version].update(_child("window", old))
             print(f"[{version}] {seconds:g} s recording at 25.6 kHz ...", flush=True)
-            results[version].update(_child("realtime", old, str(seconds), f"{tmp}/realtime-{version}.parquet"))
+            for k in (3, 0):
+                results[version].update(
+                    _child("realtime", old, str(seconds), f"{tmp}/realtime{k}-{version}.parquet", str(k))
+                )
             if args.paper:
                 print(f"[{version}] gearcm features on {args.paper} ...", flush=True)
                 results[version]["paper"] = _paper(args.paper, old, Path(tmp) / f"paper-{version}")
-        agreement.append(
-            ("3. recording", *largest_difference(Path(tmp, "realtime-old.parquet"), Path(tmp, "realtime-new.parquet")))
-        )
+        for k in (3, 0):
+            pair = [Path(tmp, f"realtime{k}-{v}.parquet") for v in ("old", "new")]
+            agreement.append((f"3. recording, k={k}", *largest_difference(*pair)))
         if args.paper:
             tables = [Path(tmp, f"paper-{v}", "features.parquet") for v in ("old", "new")]
             agreement.append(("1. paper dataset", *largest_difference(*tables)))

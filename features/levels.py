@@ -315,7 +315,9 @@ class LevelFeatures:
         with np.errstate(invalid="ignore", divide="ignore"):
             kurt = np.where(m2 > 0, np.mean(centred**4, axis=1) / m2**2, np.nan)
             crest = np.where(rms > 0, np.max(np.abs(c), axis=1) / rms, np.nan)
-        sv = self._hankel(c) / np.sqrt(d * (m - d + 1))
+        # k = 0 (``[features] singular_values = 0``) leaves out the costliest feature: the
+        # Lanczos iterations are about two thirds of a window's time
+        sv = self._hankel(c) / np.sqrt(d * (m - d + 1)) if self.singular_values else np.zeros((L, 0))
         dom = _dominant_frequency(c, sample_rate)
 
         amps = self._tones(c)

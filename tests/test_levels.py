@@ -141,3 +141,11 @@ def test_level_features_reused_for_many_windows():
     assert calc(stacks[2])["wavelet.1.sv1"] == pytest.approx(1.5, rel=1e-3)
     with pytest.raises(ValueError, match=f"components must be \\(levels, {M}\\)"):
         calc(stacks[0][:, :-1])
+
+
+def test_no_singular_values_leaves_out_only_them():
+    comps = np.stack([tone(512), tone(100, 0.5)])
+    full = features(comps, singular_values=3)
+    none = features(comps, singular_values=0)
+    assert set(none) == {k for k in full if ".sv" not in k}
+    assert all(none[k] == full[k] for k in none)
