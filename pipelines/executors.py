@@ -24,9 +24,17 @@ from typing import Any, Literal
 
 from gearcm.pipelines.errors import ConfigError, DataError
 
-__all__ = ["EXECUTORS", "ExecutorSpec", "TaskPool", "open_pool"]
+__all__ = ["EXECUTORS", "WORKER_ENVIRON", "ExecutorSpec", "TaskPool", "open_pool"]
 
 EXECUTORS = ("local", "dask", "dask-local")
+
+#: Dask config for the workers gearcm starts. Dask's nanny spawns workers with
+#: MALLOC_TRIM_THRESHOLD_=65536, which also pins glibc's mmap threshold at 128 KiB: every
+#: array of the features' FFTs is then mapped, zeroed and unmapped anew, and the features
+#: stage ran 1.7x slower per worker than in the local pool (bench/fleet.py). A 64 MiB
+#: threshold keeps those arrays on the heap. Workers of a cluster started elsewhere need
+#: the same variable in their environment (docs/scaling.md).
+WORKER_ENVIRON = {"distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 1 << 26}
 
 
 @dataclass(frozen=True)
@@ -107,14 +115,17 @@ def open_pool(spec: ExecutorSpec) -> Iterator[TaskPool]:
         raise ConfigError("--executor dask needs the 'distributed' package (pip install distributed)") from None
     with contextlib.ExitStack() as stack:
         if spec.kind == "dask-local":
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=spec.workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
+            import dask
+
+            with dask.config.set(WORKER_ENVIRON):
+                cluster = stack.enter_context(
+                    LocalCluster(
+                        n_workers=spec.workers or os.cpu_count() or 1,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
                 )
-            )
             client = stack.enter_context(Client(cluster))
         else:
             try:

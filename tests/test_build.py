@@ -136,6 +136,23 @@ def test_dask_local_cluster_builds_byte_identical_artifacts(built, tiny_run_conf
         assert theirs[stage]["artifact"] == ours[stage]["artifact"]
 
 
+def _malloc_mmap_threshold() -> str | None:
+    import os
+
+    return os.environ.get("MALLOC_MMAP_THRESHOLD_")
+
+
+@pytest.mark.dask
+def test_dask_local_workers_keep_feature_arrays_on_the_heap():
+    # Dask's nanny pins glibc's mmap threshold (MALLOC_TRIM_THRESHOLD_); gearcm's workers
+    # get a 64 MiB one back, without which the features stage ran 1.7x slower (bench/fleet.py)
+    from gearcm.pipelines.executors import WORKER_ENVIRON, open_pool
+
+    with open_pool(ExecutorSpec(kind="dask-local", workers=1)) as pool:
+        seen = pool.run(_malloc_mmap_threshold, [()], names=["environ"])
+    assert seen == [str(next(iter(WORKER_ENVIRON.values())))] == [str(1 << 26)]
+
+
 @pytest.mark.dask
 @pytest.mark.xdist_group("built")
 def test_a_running_dask_scheduler_by_address_builds_the_same_bytes(built, tiny_run_config, tmp_path):
