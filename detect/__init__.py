@@ -7,6 +7,8 @@ arrays / DataFrames / dataclasses out; no file I/O, no global state.
 - :mod:`detect.groups`: labels, physical-recording groups (the CV unit), twin handling;
 - :mod:`detect.detectors`: supervised, novelty and threshold detectors with one contract
   (score higher = more damaged, verdicts at training-chosen thresholds, explanations);
+- :mod:`detect.forests`: scikit-learn's random and isolation forests fitted and scored
+  without the per-tree overhead (the same trees, the same scores);
 - :mod:`detect.metrics`: metrics with cluster-bootstrap intervals;
 - :mod:`detect.evaluation`: protocols, ``evaluate``, per-scenario and per-level tables;
 - :mod:`detect.synthetic`: synthetic tables with the paper grid's twin structure.

@@ -73,6 +73,8 @@ from sklearn.utils import Tags
 from sklearn.utils.multiclass import type_of_target
 from sklearn.utils.validation import column_or_1d
 
+from .forests import fit_isolation_forest, fit_random_forest, predict_proba_random_forest, score_isolation_forest
+
 __all__ = [
     "Detector",
     "LogisticDetector",
@@ -364,11 +366,15 @@ class _SupervisedDetector(Detector):
         if np.unique(y).size < 2:
             raise ValueError(f"{type(self).__name__} needs healthy and cracked training rows (y with both classes)")
         self.model_ = self._pipeline()
-        self.model_.fit(A, y)
+        self._fit_pipeline(self.model_, A, y)
         self.reference_ = np.nanmedian(np.where(np.isnan(A[y == 0]).all(axis=0), 0.0, A[y == 0]), axis=0)
         self.threshold_ = (
             youden_threshold(self._score(A), y) if self.threshold_rule == "youden" else self._default_threshold
         )
+
+    @staticmethod
+    def _fit_pipeline(model: Pipeline, A, y) -> None:
+        model.fit(A, y)
 
     def _used_mask(self) -> np.ndarray:
         return _kept_mask(self.model_.steps[0][1])
@@ -457,8 +463,14 @@ class RandomForestDetector(_SupervisedDetector):
         )
         return Pipeline([("impute", _imputer()), ("model", forest)])
 
+    @staticmethod
+    def _fit_pipeline(model: Pipeline, A, y) -> None:
+        # model.fit(A, y), with the forest grown by fit_random_forest (the same trees, faster)
+        fit_random_forest(model[-1], model[0].fit_transform(A, y), y)
+
     def _score(self, A):
-        return self.model_.predict_proba(A)[:, 1]
+        # self.model_.predict_proba(A)[:, 1], by predict_proba_random_forest (the same values, faster)
+        return predict_proba_random_forest(self.model_[-1], self.model_[0].transform(A))[:, 1]
 
     @property
     def feature_importances_(self) -> np.ndarray:
@@ -653,7 +665,10 @@ class IsolationForestDetector(_NoveltyDetector):
             max_features=self.max_features,
             random_state=seed,
         )
-        return Pipeline([("impute", _imputer()), ("model", forest)]).fit(H)
+        model = Pipeline([("impute", _imputer()), ("model", forest)])
+        # model.fit(H), with the forest grown by fit_isolation_forest (the same trees, faster)
+        fit_isolation_forest(forest, model[0].fit_transform(H))
+        return model
 
     def _fit_and_calibrate(self, H, splits):
         if not splits:
@@ -678,9 +693,10 @@ class IsolationForestDetector(_NoveltyDetector):
 
     @staticmethod
     def _raw(model, A):
+        # -model.score_samples(A), by score_isolation_forest (the same values, faster)
         if isinstance(model, list):
-            return np.mean([-m.score_samples(A) for m in model], axis=0)
-        return -model.score_samples(A)
+            return np.mean([-score_isolation_forest(m[-1], m[0].transform(A)) for m in model], axis=0)
+        return -score_isolation_forest(model[-1], model[0].transform(A))
 
 
 class OneClassSVMDetector(_NoveltyDetector):

@@ -259,8 +259,10 @@ class EvaluationParams:
     """n_boot, seed, ci_level, far_levels: see :class:`detect.metrics.BootstrapParams`;
     seed also shuffles grouped_cv and the healthy parts of train_one_severity. n_splits:
     grouped_cv folds; n_healthy_splits: healthy parts of train_one_severity; grouping:
-    "recording" or "inputs" (:func:`physical_groups`); n_jobs: parallel (feature set,
-    detector) tasks (joblib processes; 1 = in-process)."""
+    "recording" or "inputs" (:func:`physical_groups`); n_jobs: processes for the (feature
+    set, detector, protocol) tasks (1: in-process; None or -1: one per core; the results
+    do not depend on it); blas_threads: native threads (BLAS, OpenMP) of each task (None:
+    no limit)."""
 
     n_boot: int = 1000
     seed: int = 0
@@ -269,7 +271,7 @@ class EvaluationParams:
     n_splits: int = 5
     n_healthy_splits: int = 2
     grouping: str = "recording"
-    n_jobs: int = 1
+    n_jobs: int | None = 1
     blas_threads: int | None = 1
 
     def bootstrap(self, protocol: str, family: str) -> BootstrapParams:
@@ -331,78 +333,148 @@ def _spec(item) -> DetectorSpec:
     raise TypeError(f"detectors must be names or DetectorSpec, got {item!r}")
 
 
-def _run_task(X: pd.DataFrame, y, groups, folds, spec: DetectorSpec, feature_set: str, params: EvaluationParams):
-    """Fit/score one (feature set, detector) over every protocol; metrics included."""
-    if params.blas_threads is None:
-        return _task(X, y, groups, folds, spec, feature_set, params)
+def _limit_threads(blas_threads: int | None):
+    """Limit the native thread pools (BLAS, OpenMP) of this process to ``blas_threads``
+    (None: no limit); returns the threadpoolctl limiter (or None)."""
+    if blas_threads is None:
+        return None
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=int(params.blas_threads)):
-        return _task(X, y, groups, folds, spec, feature_set, params)
+    return threadpool_limits(limits=int(blas_threads))
 
 
-def _task(X, y, groups, folds, spec, feature_set, params):
-    score_parts, metric_parts, failures = [], [], []
-    for protocol, fold_list in folds.items():
-        pooled = []
-        for fold in fold_list:
-            try:
-                detector = spec.build()
-                detector.fit(X.iloc[fold.train], y[fold.train], groups=groups[fold.train])
-                score = detector.score_samples(X.iloc[fold.test])
-                threshold = float(detector.threshold_)
-                calibration = getattr(detector, "calibration_used_", "")
-            except (ValueError, np.linalg.LinAlgError) as error:
-                failures.append((spec.key, feature_set, protocol, fold.name, str(error)))
-                continue
-            if not np.all(np.isfinite(score)):
-                failures.append((spec.key, feature_set, protocol, fold.name, "non-finite scores"))
-                continue
-            decision = score - threshold
-            pooled.append((fold.name, fold.test, score, decision, (decision > 0).astype(int), calibration))
-        head = {"detector": spec.key, "feature_set": feature_set, "protocol": protocol}
-        families = list(dict.fromkeys(fold_family(f.name) for f in fold_list))
-        wanted = ["all"] + (families if len(families) > 1 else [])
-        if pooled:
-            names = np.concatenate([np.full(p[1].size, p[0], dtype=object) for p in pooled])
-            rows = np.concatenate([p[1] for p in pooled])
-            score = np.concatenate([p[2] for p in pooled])
-            decision = np.concatenate([p[3] for p in pooled])
-            verdict = np.concatenate([p[4] for p in pooled])
-            calibration = np.concatenate([np.full(p[1].size, p[5], dtype=object) for p in pooled])
-            score_parts.append(
-                pd.DataFrame(
-                    {
-                        **head,
-                        "fold": names,
-                        "row": rows,
-                        "score": score,
-                        "decision": decision,
-                        "verdict": verdict,
-                        "calibration": calibration,
-                    }
-                )
-            )
-            family_of = np.array([fold_family(n) for n in names], dtype=object)
-        for family in wanted:
-            mask = None if not pooled else (np.ones(rows.size, dtype=bool) if family == "all" else family_of == family)
-            if mask is None or not mask.any():
-                failed = {
-                    f[4] for f in failures if f[2] == protocol and (family == "all" or fold_family(f[3]) == family)
-                }
-                table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, family))
-                table["reason"] = "no fold could be fitted: " + ("; ".join(sorted(failed))[:300] or "no folds")
+def _healthy_rows_suffice(detector) -> bool:
+    """Whether the fit of ``detector`` is a deterministic function of its healthy training
+    rows alone (a novelty detector with a fixed or no random_state): two folds with the
+    same healthy training rows then get the same model, which is fitted once (under
+    train_one_severity the healthy training rows of a part are the same for every
+    severity)."""
+    if detector.kind != "novelty":
+        return False
+    random_state = detector.get_params().get("random_state", 0)
+    return isinstance(random_state, (int, np.integer)) and not isinstance(random_state, bool)
+
+
+def _run_task(
+    X: pd.DataFrame,
+    y,
+    groups,
+    folds: list[Fold],
+    spec: DetectorSpec,
+    feature_set: str,
+    protocol: str,
+    params: EvaluationParams,
+    scenarios: _Scenarios | None,
+):
+    """Fit/score one (feature set, detector) on every fold of one protocol: (score parts,
+    (metric table, its keys) parts, failures, per-scenario rows)."""
+    score_parts, metric_parts, failures, scenario_rows = [], [], [], []
+    pooled = []
+    fitted: dict[bytes, Any] = {}  # healthy training rows -> detector, when those determine the fit
+    for fold in folds:
+        try:
+            detector = spec.build()
+            healthy = fold.train[y[fold.train] == 0].tobytes() if _healthy_rows_suffice(detector) else None
+            if healthy is not None and healthy in fitted:
+                detector = fitted[healthy]
             else:
-                table = metric_table(
-                    y[rows[mask]],
-                    decision[mask],
-                    verdict[mask],
-                    groups[rows[mask]],
-                    params.bootstrap(protocol, family),
-                    blocks=names[mask],
-                )
-            metric_parts.append(table.assign(fold=family, **head))
-    return score_parts, metric_parts, failures
+                detector.fit(X.iloc[fold.train], y[fold.train], groups=groups[fold.train])
+                if healthy is not None:
+                    fitted[healthy] = detector
+            score = detector.score_samples(X.iloc[fold.test])
+            threshold = float(detector.threshold_)
+            calibration = getattr(detector, "calibration_used_", "")
+        except (ValueError, np.linalg.LinAlgError) as error:
+            failures.append((spec.key, feature_set, protocol, fold.name, str(error)))
+            continue
+        if not np.all(np.isfinite(score)):
+            failures.append((spec.key, feature_set, protocol, fold.name, "non-finite scores"))
+            continue
+        decision = score - threshold
+        pooled.append((fold.name, fold.test, score, decision, (decision > 0).astype(int), calibration))
+    head = {"detector": spec.key, "feature_set": feature_set, "protocol": protocol}
+    families = list(dict.fromkeys(fold_family(f.name) for f in folds))
+    wanted = ["all"] + (families if len(families) > 1 else [])
+    if pooled:
+        names = np.concatenate([np.full(p[1].size, p[0], dtype=object) for p in pooled])
+        rows = np.concatenate([p[1] for p in pooled])
+        score = np.concatenate([p[2] for p in pooled])
+        decision = np.concatenate([p[3] for p in pooled])
+        verdict = np.concatenate([p[4] for p in pooled])
+        calibration = np.concatenate([np.full(p[1].size, p[5], dtype=object) for p in pooled])
+        score_parts.append(
+            pd.DataFrame(
+                {
+                    **head,
+                    "fold": names,
+                    "row": rows,
+                    "score": score,
+                    "decision": decision,
+                    "verdict": verdict,
+                    "calibration": calibration,
+                }
+            )
+        )
+        family_of = np.array([fold_family(n) for n in names], dtype=object)
+        if scenarios is not None:
+            key = (spec.key, feature_set, protocol)
+            scenario_rows = _scenario_rows(scenarios, key, rows, y[rows], decision, verdict, names)
+    for family in wanted:
+        mask = None if not pooled else (np.ones(rows.size, dtype=bool) if family == "all" else family_of == family)
+        if mask is None or not mask.any():
+            failed = {f[4] for f in failures if f[2] == protocol and (family == "all" or fold_family(f[3]) == family)}
+            table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, family))
+            table["reason"] = "no fold could be fitted: " + ("; ".join(sorted(failed))[:300] or "no folds")
+        else:
+            table = metric_table(
+                y[rows[mask]],
+                decision[mask],
+                verdict[mask],
+                groups[rows[mask]],
+                params.bootstrap(protocol, family),
+                blocks=names[mask],
+            )
+        metric_parts.append((table, {**head, "fold": family}))
+    return score_parts, metric_parts, failures, scenario_rows
+
+
+def _run_tasks(tasks: list[tuple], params: EvaluationParams) -> list:
+    """``_run_task(*task)`` for every task, in task order: in-process when ``n_jobs`` is
+    1, else in a pool of ``n_jobs`` processes (None or -1: one per core). Each task is a
+    pure function of its arguments, so the results depend neither on the number of
+    workers nor on which finishes first.
+
+    The pool forks (0.02 s to start its workers, against 1-1.5 s for workers that import
+    the library again) on Linux when that is safe: the workers limit their native thread
+    pools to one thread (``blas_threads=1``, the default; a forked child must not use an
+    OpenMP thread pool its parent started, and with one thread it does not), and this
+    process runs no other Python thread (one could hold a lock the child then waits
+    for). Otherwise the workers start from a fork server, or as the platform does."""
+    n_jobs = params.n_jobs
+    if n_jobs is not None and int(n_jobs) < 1 and int(n_jobs) != -1:
+        raise ValueError(f"n_jobs must be >= 1, -1 or None (one process per core), got {n_jobs!r}")
+    workers = None if n_jobs is None or int(n_jobs) == -1 else int(n_jobs)
+    if workers == 1 or len(tasks) < 2:
+        limiter = _limit_threads(params.blas_threads)
+        try:
+            return [_run_task(*task) for task in tasks]
+        finally:
+            if limiter is not None:
+                limiter.restore_original_limits()
+    import multiprocessing
+    import sys
+    import threading
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = None
+    if sys.platform.startswith("linux"):
+        safe = params.blas_threads == 1 and threading.active_count() == 1
+        context = multiprocessing.get_context("fork" if safe else "forkserver")
+    # the workers are this call's own processes: each limits its thread pools once
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_limit_threads, initargs=(params.blas_threads,)
+    ) as pool:
+        return list(pool.map(_run_task, *zip(*tasks, strict=True)))
 
 
 def evaluate(
@@ -427,6 +499,13 @@ def evaluate(
     training rows) is recorded in ``failures`` and its fold left out; a protocol with no
     fitted fold gets NaN metrics with the reason. See the module docstring for pooling,
     twins and intervals; returns an :class:`EvaluationResult`.
+
+    Each (feature set, detector, protocol) is one task (``params.n_jobs`` processes run
+    them; the tables do not depend on how many): every fold is fitted once and its
+    scores serve all the metric tables of the protocol (the pooled one and each fold
+    family's) and its per-scenario rows; a novelty detector is fitted once per distinct
+    set of healthy training rows (train_one_severity's severities share theirs), as it
+    ignores the cracked ones.
     """
     params = params or EvaluationParams()
     if n_boot is not None:
@@ -461,15 +540,16 @@ def evaluate(
         if columns:
             matrices[fs] = pd.DataFrame(select(frame, columns), columns=columns)
     tasks = [(fs, spec) for fs in dict.fromkeys(feature_sets) for spec in specs]
-    runnable = [(fs, spec) for fs, spec in tasks if fs in matrices]
-    if params.n_jobs != 1 and len(runnable) > 1:
-        from joblib import Parallel, delayed
-
-        outputs = Parallel(n_jobs=params.n_jobs)(
-            delayed(_run_task)(matrices[fs], yv, groups, folds, spec, fs, params) for fs, spec in runnable
-        )
-    else:
-        outputs = [_run_task(matrices[fs], yv, groups, folds, spec, fs, params) for fs, spec in runnable]
+    scenarios = _scenarios(frame)
+    outputs = _run_tasks(
+        [
+            (matrices[fs], yv, groups, fold_list, spec, fs, protocol, params, scenarios)
+            for fs, spec in tasks
+            if fs in matrices
+            for protocol, fold_list in folds.items()
+        ],
+        params,
+    )
     score_parts = [part for out in outputs for part in out[0]]
     metric_parts = [part for out in outputs for part in out[1]]
     failures = [f for out in outputs for f in out[2]]
@@ -478,12 +558,9 @@ def evaluate(
             for protocol in folds:
                 table = metric_table([], np.array([]), np.array([]), [], params.bootstrap(protocol, "all"))
                 table["reason"] = f"feature set {fs!r} has no columns in this table"
-                metric_parts.append(table.assign(fold="all", detector=spec.key, feature_set=fs, protocol=protocol))
-    metrics = (
-        pd.concat(metric_parts, ignore_index=True)[list(METRIC_COLUMNS)]
-        if metric_parts
-        else pd.DataFrame(columns=list(METRIC_COLUMNS))
-    )
+                head = {"detector": spec.key, "feature_set": fs, "protocol": protocol, "fold": "all"}
+                metric_parts.append((table, head))
+    metrics = _metrics_table(metric_parts)
     scores = _scores_table(frame, original_index, score_parts, yv, groups)
     fold_rows = []
     for protocol, fold_list in folds.items():
@@ -503,11 +580,27 @@ def evaluate(
     return EvaluationResult(
         metrics=metrics,
         scores=scores,
-        per_scenario=per_scenario_table(scores, frame),
+        per_scenario=(
+            pd.DataFrame([r for out in outputs for r in out[3]], columns=list(PER_SCENARIO_COLUMNS))
+            if scenarios is not None and len(scores)
+            else pd.DataFrame(columns=list(PER_SCENARIO_COLUMNS))
+        ),
         folds=pd.DataFrame(fold_rows),
         failures=pd.DataFrame(failures, columns=["detector", "feature_set", "protocol", "fold", "reason"]),
         params=params,
     )
+
+
+def _metrics_table(parts: list[tuple[pd.DataFrame, dict[str, str]]]) -> pd.DataFrame:
+    """The metric tables of the tasks, stacked, with the (detector, feature_set, protocol,
+    fold) of each; columns :data:`METRIC_COLUMNS`."""
+    if not parts:
+        return pd.DataFrame(columns=list(METRIC_COLUMNS))
+    metrics = pd.concat([table for table, _ in parts], ignore_index=True)
+    lengths = [len(table) for table, _ in parts]
+    for column in ("fold", "detector", "feature_set", "protocol"):
+        metrics[column] = np.repeat(np.array([head[column] for _, head in parts], dtype=object), lengths)
+    return metrics[list(METRIC_COLUMNS)]
 
 
 def _scores_table(frame, original_index, parts, y, groups) -> pd.DataFrame:
@@ -544,6 +637,146 @@ def _scores_table(frame, original_index, parts, y, groups) -> pd.DataFrame:
 # --------------------------------------------------------------------------- tables
 
 
+#: the columns of :func:`per_scenario_table`
+PER_SCENARIO_COLUMNS = (
+    "detector",
+    "feature_set",
+    "protocol",
+    "internal_setting",
+    "severity_percent",
+    "wind",
+    "scenario",
+    "n_cracked_windows",
+    "n_healthy_windows",
+    "n_cracked_recordings",
+    "detection_rate",
+    "false_alarm_rate",
+    "auc",
+    "same_fold",
+    "healthy_source",
+    "twin_group",
+    "twin_shared_by",
+)
+
+
+@dataclass(frozen=True)
+class _Scenarios:
+    """What :func:`per_scenario_table` needs of the frame, per frame row: the scenario
+    label and its code, the code of the (setting, severity, wind) scenario of cracked rows
+    (-1 for healthy rows) with its values and sort rank, the twin group's code and values,
+    the recording's code, and how many severities share each twin group."""
+
+    scenario: np.ndarray
+    label_codes: np.ndarray
+    scen_codes: np.ndarray
+    scen_values: list
+    scen_rank: np.ndarray
+    twin_codes: np.ndarray
+    twin_values: list
+    rec_codes: np.ndarray
+    shared: dict
+
+
+def _scenarios(frame: pd.DataFrame) -> _Scenarios | None:
+    """The scenario labels of ``frame`` (index reset), or None when it lacks them."""
+    if any(c not in frame.columns for c in ("label.internal_setting", "label.wind")):
+        return None
+    try:
+        twins = twin_groups(frame)
+    except ValueError:
+        return None
+    if "label.cracked" not in frame.columns and "label.health" not in frame.columns:
+        return None
+    y_all = cracked_labels(frame)
+    try:
+        severity = _severity_values(frame, y_all)
+    except ValueError:
+        return None
+    scenario = (
+        frame["label.scenario"].astype(str).to_numpy() if "label.scenario" in frame.columns else np.full(len(frame), "")
+    )
+    setting = frame["label.internal_setting"].astype(str).to_numpy()
+    wind = frame["label.wind"].astype(str).to_numpy()
+    shared = pd.Series(severity[y_all == 1]).groupby(twins[y_all == 1]).nunique().to_dict()
+    scen_codes, scen_values = pd.factorize(pd.MultiIndex.from_arrays([setting, severity, wind]))
+    scen_order = sorted(
+        range(len(scen_values)), key=lambda i: (scen_values[i][0], scen_values[i][1], scen_values[i][2])
+    )
+    scen_rank = np.empty(len(scen_values), dtype=int)
+    scen_rank[scen_order] = np.arange(len(scen_values))
+    twin_codes, twin_values = pd.factorize(pd.Series(twins, dtype=object))
+    ids = frame["recording_id"].to_numpy(dtype=object) if "recording_id" in frame.columns else np.full(len(frame), None)
+    return _Scenarios(
+        scenario=scenario,
+        label_codes=pd.factorize(pd.Series(scenario))[0],
+        scen_codes=np.where(y_all == 1, scen_codes, -1),
+        scen_values=list(scen_values),
+        scen_rank=scen_rank,
+        twin_codes=np.asarray(twin_codes),
+        twin_values=list(twin_values),
+        rec_codes=pd.factorize(pd.Series(ids, dtype=object))[0],
+        shared=shared,
+    )
+
+
+def _scenario_rows(sc: _Scenarios, key: tuple, rows, y, decision, verdict, folds) -> list[dict]:
+    """The :func:`per_scenario_table` rows of one (detector, feature_set, protocol) ``key``
+    from its out-of-fold rows: frame positions ``rows``, labels, decision values, verdicts
+    and fold names (aligned)."""
+    detector, feature_set, protocol = key
+    fold_codes = pd.factorize(pd.Series(folds, dtype=object))[0]
+    scen_codes = sc.scen_codes[rows]
+    label_codes = sc.label_codes[rows]
+    twin_codes = sc.twin_codes[rows]
+    rec_codes = sc.rec_codes[rows]
+    healthy = np.flatnonzero(y == 0)
+    cracked = np.flatnonzero(y == 1)
+    present = np.unique(scen_codes[cracked])
+    out = []
+    for c in sorted(present[present >= 0], key=lambda i: sc.scen_rank[i]):
+        cb = cracked[scen_codes[cracked] == c]
+        own = healthy[np.isin(label_codes[healthy], label_codes[cb])]
+        source = "own"
+        if own.size == 0:
+            own = healthy[np.isin(twin_codes[healthy], twin_codes[cb])]
+            source = "twin_group"
+        hb = own[np.isin(fold_codes[own], fold_codes[cb])]
+        same_fold = hb.size > 0
+        if not same_fold:
+            hb = own  # the twin was tested by other fold models (grouped_cv)
+        auc = math.nan
+        if hb.size:
+            auc = roc_auc(
+                np.concatenate([np.ones(cb.size, dtype=int), np.zeros(hb.size, dtype=int)]),
+                np.concatenate([decision[cb], decision[hb]]),
+                blocks=np.concatenate([fold_codes[cb], fold_codes[hb]]) if same_fold else None,
+            )
+        twin = sorted({sc.twin_values[i] for i in np.unique(twin_codes[cb]) if i >= 0})
+        st, sev, w = sc.scen_values[c]
+        out.append(
+            {
+                "detector": detector,
+                "feature_set": feature_set,
+                "protocol": protocol,
+                "internal_setting": st,
+                "severity_percent": float(sev),
+                "wind": w,
+                "scenario": ",".join(sorted({sc.scenario[r] for r in rows[cb]})),
+                "n_cracked_windows": int(cb.size),
+                "n_healthy_windows": int(hb.size),
+                "n_cracked_recordings": int(np.unique(rec_codes[cb]).size),
+                "detection_rate": float(verdict[cb].mean()),
+                "false_alarm_rate": float(verdict[hb].mean()) if hb.size else math.nan,
+                "auc": auc,
+                "same_fold": bool(same_fold),
+                "healthy_source": source if hb.size else "none",
+                "twin_group": ",".join(twin),
+                "twin_shared_by": int(max((sc.shared.get(t, 1) for t in twin), default=1)),
+            }
+        )
+    return out
+
+
 def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFrame:
     """Per (detector, feature_set, protocol) and scenario (internal_setting x severity x
     wind; realisations pooled): the cracked recording(s) against the healthy twin.
@@ -563,118 +796,25 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
     (how many scenarios share that healthy physical recording, e.g. 3 -- their healthy
     halves are not independent). Empty without scenario labels.
     """
-    columns = [
-        "detector",
-        "feature_set",
-        "protocol",
-        "internal_setting",
-        "severity_percent",
-        "wind",
-        "scenario",
-        "n_cracked_windows",
-        "n_healthy_windows",
-        "n_cracked_recordings",
-        "detection_rate",
-        "false_alarm_rate",
-        "auc",
-        "same_fold",
-        "healthy_source",
-        "twin_group",
-        "twin_shared_by",
-    ]
-    needed = ("label.internal_setting", "label.wind")
-    if scores.empty or any(c not in frame.columns for c in needed):
-        return pd.DataFrame(columns=columns)
-    frame = frame.reset_index(drop=True)
-    try:
-        twins = twin_groups(frame)
-    except ValueError:
-        return pd.DataFrame(columns=columns)
-    y_all = cracked_labels(frame) if ("label.cracked" in frame.columns or "label.health" in frame.columns) else None
-    if y_all is None:
-        return pd.DataFrame(columns=columns)
-    try:
-        severity = _severity_values(frame, y_all)
-    except ValueError:
-        return pd.DataFrame(columns=columns)
-    scenario = (
-        frame["label.scenario"].astype(str).to_numpy() if "label.scenario" in frame.columns else np.full(len(frame), "")
-    )
-    setting = frame["label.internal_setting"].astype(str).to_numpy()
-    wind = frame["label.wind"].astype(str).to_numpy()
-    shared = pd.Series(severity[y_all == 1]).groupby(twins[y_all == 1]).nunique().to_dict()
-
+    sc = None if scores.empty else _scenarios(frame.reset_index(drop=True))
+    if sc is None:
+        return pd.DataFrame(columns=list(PER_SCENARIO_COLUMNS))
     rows = scores["row"].to_numpy()
     y = scores["y"].to_numpy().astype(int)
     decision = scores["decision"].to_numpy(dtype=float)
     verdict = scores["verdict"].to_numpy().astype(int)
+    folds = scores["fold"].to_numpy(dtype=object)
     key_codes, key_values = pd.factorize(
         pd.MultiIndex.from_arrays([scores["detector"], scores["feature_set"], scores["protocol"]])
     )
-    fold_codes, _ = pd.factorize(scores["fold"])
-    scen_keys = pd.MultiIndex.from_arrays([setting, severity, wind])
-    scen_codes, scen_values = pd.factorize(scen_keys)
-    scen_codes = np.where(y_all == 1, scen_codes, -1)[rows]
-    label_codes = pd.factorize(pd.Series(scenario))[0][rows]
-    twin_codes, twin_values = pd.factorize(pd.Series(twins, dtype=object))
-    twin_codes = twin_codes[rows]
-    rec_codes = pd.factorize(scores["recording_id"])[0]
     order = np.argsort(key_codes, kind="stable")
     bounds = np.flatnonzero(np.r_[True, np.diff(key_codes[order]) != 0, True])
-    scen_order = sorted(
-        range(len(scen_values)), key=lambda i: (scen_values[i][0], scen_values[i][1], scen_values[i][2])
-    )
-    scen_rank = np.empty(len(scen_values), dtype=int)
-    scen_rank[scen_order] = np.arange(len(scen_values))
     out = []
     for b in range(bounds.size - 1):
         idx = order[bounds[b] : bounds[b + 1]]
-        detector, feature_set, protocol = key_values[key_codes[idx[0]]]
-        healthy = idx[y[idx] == 0]
-        cracked = idx[y[idx] == 1]
-        present = np.unique(scen_codes[cracked])
-        for c in sorted(present[present >= 0], key=lambda i: scen_rank[i]):
-            cb = cracked[scen_codes[cracked] == c]
-            own = healthy[np.isin(label_codes[healthy], label_codes[cb])]
-            source = "own"
-            if own.size == 0:
-                own = healthy[np.isin(twin_codes[healthy], twin_codes[cb])]
-                source = "twin_group"
-            hb = own[np.isin(fold_codes[own], fold_codes[cb])]
-            same_fold = hb.size > 0
-            if not same_fold:
-                hb = own  # the twin was tested by other fold models (grouped_cv)
-            auc = math.nan
-            if hb.size:
-                auc = roc_auc(
-                    np.r_[np.ones(cb.size, dtype=int), np.zeros(hb.size, dtype=int)],
-                    np.r_[decision[cb], decision[hb]],
-                    blocks=np.r_[fold_codes[cb], fold_codes[hb]] if same_fold else None,
-                )
-            twin = sorted({twin_values[i] for i in np.unique(twin_codes[cb]) if i >= 0})
-            st, sev, w = scen_values[c]
-            out.append(
-                {
-                    "detector": detector,
-                    "feature_set": feature_set,
-                    "protocol": protocol,
-                    "internal_setting": st,
-                    "severity_percent": float(sev),
-                    "wind": w,
-                    "scenario": ",".join(sorted({scenario[r] for r in rows[cb]})),
-                    "n_cracked_windows": int(cb.size),
-                    "n_healthy_windows": int(hb.size),
-                    "n_cracked_recordings": int(np.unique(rec_codes[cb]).size),
-                    "detection_rate": float(verdict[cb].mean()),
-                    "false_alarm_rate": float(verdict[hb].mean()) if hb.size else math.nan,
-                    "auc": auc,
-                    "same_fold": bool(same_fold),
-                    "healthy_source": source if hb.size else "none",
-                    "twin_group": ",".join(twin),
-                    "twin_shared_by": int(max((shared.get(t, 1) for t in twin), default=1)),
-                }
-            )
-    return pd.DataFrame(out, columns=columns)
+        key = key_values[key_codes[idx[0]]]
+        out += _scenario_rows(sc, key, rows[idx], y[idx], decision[idx], verdict[idx], folds[idx])
+    return pd.DataFrame(out, columns=list(PER_SCENARIO_COLUMNS))
 
 
 def _sort_key(value):

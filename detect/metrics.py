@@ -28,9 +28,12 @@ resampling unit is the physical group, never the window: each replicate draws, w
 replacement, as many groups as there are, separately among all-healthy, all-cracked and
 (rare) mixed groups, so every replicate keeps both classes. All replicates are computed
 at once: per-group sufficient statistics (verdict counts; the cracked x healthy pair
-counts C[g, h] of "score_g > score_h" and M[g, h] of pairs, from rank statistics) are combined with the (B, G)
-matrix of resampling counts. A metric undefined in a replicate (e.g. precision with no
-flag) is left out of its interval.
+counts C[g, h] of "score_g > score_h" and M[g, h] of pairs, from rank statistics; the
+cracked and healthy rows of each group at or above each ROC cut point) are combined with
+the (B, G) matrix of resampling counts. Every numerator and denominator is then a sum of
+whole (or half) counts, exact in float64, so a replicate's metrics are exactly those of
+its resampled rows (tests/test_detect_metrics.py recomputes them row by row). A metric
+undefined in a replicate (e.g. precision with no flag) is left out of its interval.
 """
 
 from __future__ import annotations
@@ -91,13 +94,13 @@ def cluster_bootstrap_counts(strata: np.ndarray, n_boot: int, rng: np.random.Gen
     replicate b. strata (G,): stratum of each group; within each stratum, as many groups as
     it holds are drawn with replacement."""
     G = strata.size
-    W = np.zeros((n_boot, G))
-    rows = np.arange(n_boot)[:, None]
+    W = np.zeros(n_boot * G)
+    offsets = (np.arange(n_boot) * G)[:, None]
     for s in np.unique(strata):
         members = np.flatnonzero(strata == s)
         draws = members[rng.integers(0, members.size, size=(n_boot, members.size))]
-        np.add.at(W, (np.broadcast_to(rows, draws.shape), draws), 1.0)
-    return W
+        W += np.bincount((offsets + draws).ravel(), minlength=n_boot * G)
+    return W.reshape(n_boot, G)
 
 
 def _pair_counts(y, s, codes, G, blocks) -> tuple[np.ndarray, np.ndarray]:
@@ -128,9 +131,19 @@ def _divide(a, b):
         return np.where(b > 0, a / np.where(b > 0, b, 1.0), np.nan)
 
 
+def _quadratic(W, C) -> np.ndarray:
+    """w' C w (R,) for each row w of W (R, G). W holds counts and C counts or half-counts,
+    so every product and partial sum is exact in float64 and the result does not depend
+    on the order of the sums (matrix products instead of a three-operand einsum)."""
+    return np.sum((W @ C) * W, axis=1)
+
+
 def _all_metrics(W, y, s, v, codes, G, far_levels, blocks=None) -> dict[str, np.ndarray]:
     """Every metric for each weight row of W (R, G): dict name -> (R,). blocks (n,) int:
-    roc_auc counts only pairs within a block (None: one block)."""
+    roc_auc counts only pairs within a block (None: one block).
+
+    Every numerator and denominator is a sum of counts (exact in float64), so each metric
+    is the same quotient however the sums are arranged."""
     onehot = np.zeros((codes.size, G))
     onehot[np.arange(codes.size), codes] = 1.0
     stats = onehot.T @ np.column_stack([y * v, (1 - y) * v, y * (1 - v), (1 - y) * (1 - v), y, 1 - y])
@@ -138,13 +151,13 @@ def _all_metrics(W, y, s, v, codes, G, far_levels, blocks=None) -> dict[str, np.
     out: dict[str, np.ndarray] = {}
     if blocks is None:
         C, _ = _pair_counts(y, s, codes, G, np.zeros(codes.size, dtype=int))
-        out["roc_auc"] = _divide(np.einsum("rg,gh,rh->r", W, C, W), P * N)
+        out["roc_auc"] = _divide(_quadratic(W, C), P * N)
         out["roc_auc_pooled"] = out["roc_auc"]
     else:
         C, M = _pair_counts(y, s, codes, G, blocks)
-        out["roc_auc"] = _divide(np.einsum("rg,gh,rh->r", W, C, W), np.einsum("rg,gh,rh->r", W, M, W))
+        out["roc_auc"] = _divide(_quadratic(W, C), _quadratic(W, M))
         C, _ = _pair_counts(y, s, codes, G, np.zeros(codes.size, dtype=int))
-        out["roc_auc_pooled"] = _divide(np.einsum("rg,gh,rh->r", W, C, W), P * N)
+        out["roc_auc_pooled"] = _divide(_quadratic(W, C), P * N)
     tpr, tnr = _divide(tp, P), _divide(tn, N)
     out["balanced_accuracy"] = (tpr + tnr) / 2.0
     out["precision"] = _divide(tp, tp + fp)
@@ -153,22 +166,30 @@ def _all_metrics(W, y, s, v, codes, G, far_levels, blocks=None) -> dict[str, np.
     out["false_alarm_rate"] = _divide(fp, fp + tn)
     if far_levels:
         order = np.argsort(-s, kind="stable")
-        s_sorted, y_sorted, c_sorted = s[order], y[order], codes[order]
+        s_sorted, y_sorted = s[order], y[order]
         ends = np.flatnonzero(np.r_[s_sorted[1:] != s_sorted[:-1], True])  # last row of each tie block
-        results = {a: np.empty(W.shape[0]) for a in far_levels}
-        chunk = max(1, 4_000_000 // max(codes.size, 1))
-        for start in range(0, W.shape[0], chunk):
-            Wr = W[start : start + chunk][:, c_sorted]  # (r, n) row weights
-            cum_tp = np.cumsum(Wr * y_sorted, axis=1)[:, ends]
-            cum_fp = np.cumsum(Wr * (1 - y_sorted), axis=1)[:, ends]
-            Pr, Nr = P[start : start + chunk, None], N[start : start + chunk, None]
-            curve_tpr, curve_fpr = _divide(cum_tp, Pr), _divide(cum_fp, Nr)
-            for a in far_levels:
-                ok = curve_fpr <= a + 1e-12
-                best = np.where(ok, curve_tpr, 0.0).max(axis=1)
-                results[a][start : start + chunk] = np.where((Pr[:, 0] > 0) & (Nr[:, 0] > 0), best, np.nan)
+        # (E, G): cracked / healthy rows of each group scored at or above each cut point; a
+        # replicate's ROC counts at cut point e are its weights times row e (exact sums)
+        ranked = onehot[order]
+        pos_above = np.cumsum(ranked * y_sorted[:, None], axis=0)[ends]
+        neg_above = np.cumsum(ranked * (1 - y_sorted)[:, None], axis=0)[ends]
+        valid = (P > 0) & (N > 0)
+        P_safe, N_safe = np.where(P > 0, P, 1.0), np.where(N > 0, N, 1.0)
         for a in far_levels:
-            out[_far_name(a)] = results[a]
+            # The FPR and TPR of a replicate never decrease along the cut points (counts
+            # with weights >= 0, divided by a fixed total: rounding keeps the order), so the
+            # cut points with FPR <= a are a prefix and the best TPR is at its end: its
+            # length k per replicate by bisection, without the whole (R, E) curve.
+            limit = a + 1e-12
+            lo, hi = np.zeros(W.shape[0], dtype=int), np.full(W.shape[0], ends.size)
+            while np.any(active := lo < hi):
+                mid = (lo + hi) // 2
+                fp = np.einsum("rg,rg->r", W, neg_above[np.minimum(mid, ends.size - 1)])
+                ok = (N > 0) & (fp / N_safe <= limit)
+                lo = np.where(active & ok, mid + 1, lo)
+                hi = np.where(active & ~ok, mid, hi)
+            tp = np.einsum("rg,rg->r", W, pos_above[np.maximum(lo - 1, 0)])
+            out[_far_name(a)] = np.where(valid, np.where(lo > 0, tp / P_safe, 0.0), np.nan)
     return out
 
 
@@ -178,8 +199,16 @@ def roc_auc(y, score, blocks=None) -> float:
     y = np.asarray(y).astype(int)
     s = np.asarray(score, dtype=float)
     codes = np.zeros(y.size, dtype=int)
-    block_codes = None if blocks is None else _codes(blocks)[0]
-    return float(_all_metrics(np.ones((1, 1)), y, s, np.zeros_like(y), codes, 1, (), block_codes)["roc_auc"][0])
+    if blocks is None:
+        block_codes = codes
+    elif np.asarray(blocks).dtype.kind in "iu":  # only which rows share a block matters
+        block_codes = np.unique(np.asarray(blocks), return_inverse=True)[1].ravel()
+    else:
+        block_codes = _codes(blocks)[0]
+    # the point estimate of _all_metrics' roc_auc (one group): pair counts C / M; with one
+    # block M is the product of the class sizes
+    C, M = _pair_counts(y, s, codes, 1, block_codes)
+    return float(_divide(C[0, 0], M[0, 0]))
 
 
 def tpr_at_far(y, score, far: float) -> float:
@@ -242,17 +271,25 @@ def metric_table(y, score, verdict, groups, params: BootstrapParams = BootstrapP
     values = _all_metrics(W, y, s, v, codes, G, tuple(params.far_levels), block_codes)
     tail = 100.0 * (1.0 - params.ci_level) / 2.0
     n_pos, n_neg, n_flag = int(y.sum()), int((1 - y).sum()), int(v.sum())
-    rows = []
-    for name in names:
-        point, boot = values[name][0], values[name][1:]
-        valid = boot[np.isfinite(boot)]
-        if math.isfinite(point) and valid.size:
-            low, high = np.percentile(valid, [tail, 100.0 - tail])
-        else:
-            low = high = np.nan
-        reason = "" if math.isfinite(point) else _reason(n_pos, n_neg, n_flag)
-        rows.append((name, float(point), float(low), float(high), int(valid.size), reason))
-    out = pd.DataFrame(rows, columns=["metric", "value", "ci_low", "ci_high", "n_boot_valid", "reason"])
-    out["n_test_windows"] = n
-    out["n_test_groups"] = G
-    return out
+    points = np.array([values[name][0] for name in names])
+    boots = np.array([values[name][1:] for name in names]).reshape(len(names), -1)
+    n_valid = np.isfinite(boots).sum(axis=1)
+    bounds = np.full((len(names), 2), np.nan)
+    # the percentiles of every metric defined in all replicates at once (row by row the same)
+    full = np.flatnonzero(np.isfinite(points) & (n_valid == boots.shape[1]) & (n_valid > 0))
+    if full.size:
+        bounds[full] = np.percentile(boots[full], [tail, 100.0 - tail], axis=1).T
+    for i in np.flatnonzero(np.isfinite(points) & (n_valid > 0) & (n_valid < boots.shape[1])):
+        bounds[i] = np.percentile(boots[i][np.isfinite(boots[i])], [tail, 100.0 - tail])
+    return pd.DataFrame(
+        {
+            "metric": names,
+            "value": points,
+            "ci_low": bounds[:, 0],
+            "ci_high": bounds[:, 1],
+            "n_boot_valid": n_valid.astype(np.int64),
+            "reason": ["" if math.isfinite(p) else _reason(n_pos, n_neg, n_flag) for p in points],
+            "n_test_windows": np.full(len(names), n, dtype=np.int64),
+            "n_test_groups": np.full(len(names), G, dtype=np.int64),
+        }
+    )

@@ -4,6 +4,7 @@ evaluate() on data with a known answer, the per-scenario and per-level tables.""
 from __future__ import annotations
 
 import ast
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -16,14 +17,17 @@ import gearcm.detect as detect
 from gearcm.detect.evaluation import (
     PROTOCOLS,
     DetectorSpec,
+    EvaluationParams,
     evaluate,
     evaluate_by_frame,
     fold_family,
     metric_by,
+    per_scenario_table,
     protocol_folds,
 )
-from gearcm.detect.features import feature_columns
-from gearcm.detect.groups import check_no_leakage, deduplicate_twins, physical_groups, twin_groups
+from gearcm.detect.features import feature_columns, resolve_feature_set, select
+from gearcm.detect.groups import check_no_leakage, cracked_labels, deduplicate_twins, physical_groups, twin_groups
+from gearcm.detect.metrics import metric_table
 from gearcm.detect.synthetic import SyntheticParams, synthetic_features
 
 METHODS = ("mrdmd", "wavelet", "fourier", "gcm", "emd")
@@ -312,6 +316,82 @@ def test_result_tables_are_tidy_and_aggregate_to_recordings(paper):
     assert set(r2.scores["index"]) == set(shifted.index)
     with pytest.raises(ValueError, match="unknown feature set"):
         evaluate(paper, ["threshold"], ["spectrogram"], ["grouped_cv"], n_boot=0)
+
+
+TABLES = ("metrics", "scores", "per_scenario", "folds", "failures")
+FEW = [
+    "logistic",
+    DetectorSpec.of("isolation_forest", label="isolation_forest", n_estimators=20),
+    "mahalanobis",
+    "lof",
+    "threshold",
+]
+
+
+def test_results_do_not_depend_on_the_number_of_workers(paper):
+    """In-process and in 2 worker processes (forked, or from a fork server while another
+    thread runs): the same tables, bit for bit, dtypes included."""
+    one = evaluate(paper, FEW, ["tsa", "emd"], PROTOCOLS, params=EvaluationParams(n_boot=50))
+    two = evaluate(paper, FEW, ["tsa", "emd"], PROTOCOLS, params=EvaluationParams(n_boot=50, n_jobs=2))
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        served = evaluate(paper, FEW, ["emd"], ["grouped_cv"], params=EvaluationParams(n_boot=50, n_jobs=2))
+    finally:
+        stop.set()
+        thread.join()
+    for name in TABLES:
+        pd.testing.assert_frame_equal(getattr(one, name), getattr(two, name), check_exact=True)
+    alone = evaluate(paper, FEW, ["emd"], ["grouped_cv"], params=EvaluationParams(n_boot=50))
+    for name in TABLES:
+        pd.testing.assert_frame_equal(getattr(alone, name), getattr(served, name), check_exact=True)
+    with pytest.raises(ValueError, match="n_jobs"):
+        evaluate(paper, ["threshold"], ["tsa"], ["grouped_cv"], params=EvaluationParams(n_boot=0, n_jobs=0))
+
+
+def test_scores_and_metrics_are_those_of_one_fresh_model_per_fold(paper):
+    """evaluate() against its definition: every fold fitted by a fresh detector (none
+    reused, although the novelty detectors of train_one_severity share their healthy
+    training rows between severities), its scores pooled, and every metric table computed
+    from the pooled scores of its fold family with the family's bootstrap seed."""
+    protocols = ["train_one_severity", "leave_one_wind_out", "grouped_cv"]
+    params = EvaluationParams(n_boot=40)
+    r = evaluate(paper, FEW, ["tsa"], protocols, params=params)
+    frame = paper.reset_index(drop=True)
+    y, groups = cracked_labels(frame), physical_groups(frame)
+    columns = resolve_feature_set(frame, "tsa")
+    X = pd.DataFrame(select(frame, columns), columns=columns)
+    for spec in FEW:
+        spec = spec if isinstance(spec, DetectorSpec) else DetectorSpec(spec)
+        for protocol in protocols:
+            names, rows, decisions = [], [], []
+            for fold in protocol_folds(frame, protocol, y=y, groups=groups):
+                detector = spec.build().fit(X.iloc[fold.train], y[fold.train], groups=groups[fold.train])
+                decisions.append(detector.score_samples(X.iloc[fold.test]) - detector.threshold_)
+                rows.append(fold.test)
+                names += [fold.name] * fold.test.size
+            names, rows, decision = np.array(names, dtype=object), np.concatenate(rows), np.concatenate(decisions)
+            block = r.scores[(r.scores.detector == spec.key) & (r.scores.protocol == protocol)]
+            np.testing.assert_array_equal(block["row"], rows)
+            np.testing.assert_array_equal(block["decision"], decision)
+            family = np.array([fold_family(n) for n in names])
+            for level in ["all", *sorted(set(family))] if len(set(family)) > 1 else ["all"]:
+                take = np.ones(rows.size, dtype=bool) if level == "all" else family == level
+                expected = metric_table(
+                    y[rows[take]],
+                    decision[take],
+                    (decision[take] > 0).astype(int),
+                    groups[rows[take]],
+                    params.bootstrap(protocol, level),
+                    blocks=names[take],
+                )
+                m = r.metrics
+                got = m[(m.detector == spec.key) & (m.protocol == protocol) & (m.fold == level)]
+                for column in ("value", "ci_low", "ci_high", "n_boot_valid", "n_test_windows", "n_test_groups"):
+                    np.testing.assert_array_equal(got[column], expected[column], err_msg=f"{spec.key} {level}")
+    # the per-scenario rows computed with each task are the table of the pooled scores
+    pd.testing.assert_frame_equal(r.per_scenario, per_scenario_table(r.scores, paper), check_exact=True)
 
 
 def test_detect_is_a_pure_library():

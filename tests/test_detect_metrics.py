@@ -139,3 +139,96 @@ def test_cluster_bootstrap_intervals_cover_the_truth():
             hits[name] += table.loc[name, "ci_low"] <= value <= table.loc[name, "ci_high"]
     for name, count in hits.items():
         assert 0.88 <= count / reps <= 0.99, (name, count / reps)
+
+
+# ------------------------------------------------------------------ bootstrap by definition
+
+
+def _metrics_by_definition(y, s, v, blocks, far_levels) -> dict[str, float]:
+    """Every metric of metric_names() from the rows themselves: the AUCs by counting pairs
+    (exact, as fractions), the verdict metrics from the confusion counts, tpr_at_far by
+    walking the step ROC curve's cut points."""
+    from fractions import Fraction
+
+    pos, neg = y == 1, y == 0
+    n_pos, n_neg = int(pos.sum()), int(neg.sum())
+
+    def auc(same_block: bool) -> float:
+        wins, pairs = Fraction(0), 0
+        for i in np.flatnonzero(pos):
+            for j in np.flatnonzero(neg):
+                if same_block and blocks[i] != blocks[j]:
+                    continue
+                pairs += 1
+                wins += 1 if s[i] > s[j] else Fraction(1, 2) if s[i] == s[j] else 0
+        return float(wins / pairs) if pairs else math.nan
+
+    def ratio(a: int, b: int) -> float:
+        return a / b if b > 0 else math.nan
+
+    tp, fp = int((pos & (v == 1)).sum()), int((neg & (v == 1)).sum())
+    fn, tn = n_pos - tp, n_neg - fp
+    out = {"roc_auc": auc(True), "roc_auc_pooled": auc(False)}
+    out["balanced_accuracy"] = (ratio(tp, n_pos) + ratio(tn, n_neg)) / 2.0
+    out["precision"] = ratio(tp, tp + fp)
+    out["recall"] = ratio(tp, n_pos)
+    out["f1"] = ratio(2 * tp, 2 * tp + fp + fn)
+    out["false_alarm_rate"] = ratio(fp, fp + tn)
+    for a in far_levels:
+        best = 0.0
+        for cut in np.unique(s)[::-1]:  # flag score >= cut
+            if ratio(int((neg & (s >= cut)).sum()), n_neg) <= a + 1e-12:
+                best = max(best, ratio(int((pos & (s >= cut)).sum()), n_pos))
+        out[f"tpr_at_far_{100.0 * a:g}pct"] = best if n_pos and n_neg else math.nan
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bootstrap_intervals_are_the_resampled_rows_metrics(seed):
+    """metric_table's vectorised bootstrap (one weight row per replicate, group-level
+    counts) gives, bit for bit, the metrics of the replicates' rows: the groups drawn (the
+    documented stratified draw, with the table's seed) and each group's rows repeated as
+    often as it was drawn."""
+    rng = np.random.default_rng(seed)
+    groups = np.repeat([f"g{i}" for i in range(9)], rng.integers(2, 5, size=9))
+    y = np.isin(groups, ["g0", "g2", "g3", "g7"]).astype(int)
+    y[np.flatnonzero(groups == "g8")[0]] = 1  # one mixed group
+    s = np.round(rng.normal(size=y.size) + y, 1)  # ties
+    v = (s > 0.4).astype(int)
+    blocks = rng.choice(["f1", "f2", "f3"], size=y.size)
+    params = BootstrapParams(n_boot=60, seed=11, far_levels=(0.05, 0.3))
+    table = metric_table(y, s, v, groups, params, blocks=blocks).set_index("metric")
+
+    names, codes = np.unique(groups, return_inverse=True)
+    strata = np.array([1 if y[codes == g].all() else 0 if not y[codes == g].any() else 2 for g in range(names.size)])
+    W = cluster_bootstrap_counts(strata, params.n_boot, np.random.default_rng(params.seed))
+    point = _metrics_by_definition(y, s, v, blocks, params.far_levels)
+    replicates = []
+    for counts in W.astype(int):
+        rows = np.concatenate([np.repeat(np.flatnonzero(codes == g), counts[g]) for g in range(names.size)])
+        replicates.append(_metrics_by_definition(y[rows], s[rows], v[rows], blocks[rows], params.far_levels))
+    assert list(table.index) == list(point)
+    for name in point:
+        assert table.loc[name, "value"] == point[name] or (
+            math.isnan(point[name]) and math.isnan(table.loc[name, "value"])
+        )
+        boot = np.array([r[name] for r in replicates])
+        valid = boot[np.isfinite(boot)]
+        assert table.loc[name, "n_boot_valid"] == valid.size
+        tail = 100.0 * (1.0 - params.ci_level) / 2.0  # 2.5 % each side, as metric_table computes it
+        low, high = np.percentile(valid, [tail, 100.0 - tail])
+        assert (table.loc[name, "ci_low"], table.loc[name, "ci_high"]) == (low, high), name
+
+
+def test_cluster_bootstrap_counts_count_the_draws():
+    strata = np.array([0, 2, 0, 1, 1, 0, 1])
+    W = cluster_bootstrap_counts(strata, 40, np.random.default_rng(5))
+    rng = np.random.default_rng(5)
+    expected = np.zeros((40, strata.size))
+    for stratum in np.unique(strata):
+        members = np.flatnonzero(strata == stratum)
+        draws = members[rng.integers(0, members.size, size=(40, members.size))]
+        for b in range(40):
+            for g in draws[b]:
+                expected[b, g] += 1
+    np.testing.assert_array_equal(W, expected)

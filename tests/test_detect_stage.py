@@ -220,3 +220,23 @@ def test_cli_refusal_is_exit_1(tmp_path, table, synthetic_frame, write_table):
     other = write_table(tmp_path / "o.parquet", synthetic_frame(), config_hash="c" * 64)
     result, out = run("detect", "apply", model, other)
     assert result.exit_code == 1 and "features config hash" in out and "Traceback" not in out
+
+
+def test_cli_evaluate_writes_the_same_report_with_one_and_two_jobs(tmp_path, synthetic_frame, write_table):
+    """The evaluation tasks in 2 processes and the figures drawn in processes of their own:
+    report.json, report.md, report.html and every figure byte for byte as with --jobs 1."""
+    table = write_table(tmp_path / "features.parquet", synthetic_frame(effect=2.0))
+    config = write_config(
+        tmp_path,
+        '[detect]\ndetectors = ["logistic", "isolation_forest", "threshold"]\n'
+        'feature_sets = ["wavelet", "tsa"]\nn_boot = 30\n',
+    )
+    outputs = []
+    for jobs in (1, 2):
+        out = tmp_path / f"report-{jobs}"
+        result, text = run("detect", "evaluate", table, "-c", config, "-o", out, "--jobs", jobs)
+        assert result.exit_code == 0, text
+        outputs.append({p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()})
+    assert list(outputs[0]) == list(outputs[1]) and len(outputs[0]) >= 5
+    for name, data in outputs[0].items():
+        assert outputs[1][name] == data, name

@@ -90,7 +90,15 @@ def detect_evaluate(
     config: DetectConfigOption,
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for report.json, report.md, report.html.")],
     dataset: Annotated[Path | None, typer.Option("--dataset", help="The MCAP dataset, for the signal figures.")] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Parallel (feature set, detector) tasks.")] = 1,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs",
+            "-j",
+            min=1,
+            help="Worker processes for the evaluation tasks and the figures (default: all cores).",
+        ),
+    ] = None,
 ) -> None:
     """Evaluate detectors x feature sets x protocols and write the reports."""
     from gearcm.pipelines.formats.tables import read_table
@@ -104,7 +112,13 @@ def detect_evaluate(
     started = time.perf_counter()
     result = evaluate_features(features_table, section, frame=frame, n_jobs=jobs)
     target = write_report(
-        out, result, frame, provenance, dataset_dir=dataset, components_dir=features_table.parent / "components"
+        out,
+        result,
+        frame,
+        provenance,
+        dataset_dir=dataset,
+        components_dir=features_table.parent / "components",
+        jobs=jobs,
     )
     print_verdict_table(summarise(result), f"{time.perf_counter() - started:.1f} s")
     typer.echo(f"wrote {target} (and report.json, report.md in {out})")

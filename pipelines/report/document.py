@@ -94,31 +94,38 @@ def build_report(
         }
     )
     metric_cols = [c for c in METRIC_KEYS if c in result.metrics.columns]
-    return json_safe(
+    # the two large tables are JSON-ready as records() returns them; json_safe the rest
+    tables = {"metrics": records(result.metrics[metric_cols]), "per_scenario": records(result.per_scenario)}
+    document = json_safe(
         {
             "schema": SCHEMA,
             "verdict": verdict_paragraph(result, summary),
             "summary": summary,
             "provenance": prov,
-            "metrics": records(result.metrics[metric_cols]),
-            "per_scenario": records(result.per_scenario),
+            "metrics": [],
+            "per_scenario": [],
             "scenario_matrix": _matrix_document(result),
             "failures": records(result.failures),
             "figures": figures or [],
             "figure_errors": figure_errors or [],
         }
     )
+    return {key: tables.get(key, value) for key, value in document.items()}
 
 
-def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, components_dir=None) -> Path:
+def write_report(
+    out_dir, result, frame, provenance: dict, dataset_dir=None, components_dir=None, *, jobs: int | None = 1
+) -> Path:
     """Write report.json, report.md and report.html (and figures/) into ``out_dir``; returns
     the path of report.html. dataset_dir: the MCAP dataset, for the signal figures;
     components_dir: the features stage's ``components/`` directory, whose saved
-    decompositions are used (when present for both recordings) instead of recomputing them."""
+    decompositions are used (when present for both recordings) instead of recomputing them.
+    jobs: 1 draws the figures one after the other; otherwise each is drawn in a process of
+    its own while the tables are written (:class:`FigureSet`; the same files)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = summarise(result)
-    figs = FigureSet(out_dir)
+    figs = FigureSet(out_dir, parallel=jobs != 1)
     if dataset_dir is not None:
         pair = healthy_cracked_pair(frame, Path(dataset_dir))
         if pair is None:
@@ -172,9 +179,7 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
             lambda: fig_by(result, summary, "label.snr_db", frame, "SNR [dB]"),
         )
 
-    document = build_report(result, frame, provenance, dataset_dir, figs.items, figs.errors)
-    atomic_write_json(out_dir / "report.json", document)
-
+    document = build_report(result, frame, provenance, dataset_dir)  # its figures once drawn, below
     verdict = document["verdict"]
     metrics = metrics_table(result)
     scenarios = scenario_table(result, summary)
@@ -197,6 +202,9 @@ def write_report(out_dir, result, frame, provenance: dict, dataset_dir=None, com
         + ", ".join(f"{fs}: {d}" for fs, d in chosen.items())
         + ")."
     )
+    figs.finish()
+    document["figures"], document["figure_errors"] = json_safe(figs.items), json_safe(figs.errors)
+    atomic_write_json(out_dir / "report.json", document)
 
     md = ["# gearcm detection report", "", "## Verdict", "", verdict, ""]
     for item in figs.items:

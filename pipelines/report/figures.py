@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import io
 import json
+import sys
+import threading
+import traceback
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,31 +23,90 @@ from gearcm.pipelines.config import FeaturesSection
 from gearcm.pipelines.stages.features import shaft_and_teeth
 
 
+def _render(draw) -> tuple[str, Any]:
+    """Draw one figure: ("png", bytes), ("none", None) when ``draw`` returns no figure, or
+    ("error", reason) when it raises (a figure that cannot be drawn must not sink the report)."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig = draw()
+    except Exception as error:
+        plt.close("all")
+        return "error", f"{type(error).__name__}: {error}"
+    if fig is None:
+        return "none", None
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return "png", buffer.getvalue()
+
+
+def _render_in_child(draw, connection) -> None:
+    try:
+        connection.send(_render(draw))
+    except BaseException:
+        connection.send(("raise", traceback.format_exc()))
+    finally:
+        connection.close()
+
+
 class FigureSet:
-    def __init__(self, out_dir: Path):
+    """The report's figures, in the order they are added, as PNG files in ``out_dir/figures``.
+
+    parallel: each figure is drawn in a forked process of its own as soon as it is added,
+    and :meth:`finish` collects them (in the order added; the same bytes as drawn here).
+    Only on Linux, and only when this process runs no other thread (a forked child could
+    wait forever for a lock one of them held); otherwise each is drawn when added.
+    """
+
+    def __init__(self, out_dir: Path, parallel: bool = False):
         self.dir = out_dir / "figures"
         self.items: list[dict] = []
         self.errors: list[dict] = []
         self.png: dict[str, bytes] = {}
+        self._parallel = parallel and sys.platform.startswith("linux") and threading.active_count() == 1
+        self._pending: list[tuple] = []
 
     def add(self, name: str, caption: str, draw) -> None:
         import matplotlib
 
         matplotlib.use("Agg", force=True)
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot  # once here, not in each process that draws a figure
 
-        try:
-            fig = draw()
-        except Exception as error:  # a figure that cannot be drawn must not sink the report
-            plt.close("all")
-            self.errors.append({"name": name, "reason": f"{type(error).__name__}: {error}"})
+        if not self._parallel:
+            self._store(name, caption, _render(draw))
             return
-        if fig is None:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_render_in_child, args=(draw, send), daemon=True)
+        process.start()
+        send.close()
+        self._pending.append((name, caption, receive, process))
+
+    def finish(self) -> None:
+        """Wait for the figures drawn in other processes and store them, in the order added."""
+        pending, self._pending = self._pending, []
+        for name, caption, receive, process in pending:
+            try:
+                result = receive.recv()
+            except EOFError:
+                result = ("raise", f"the process drawing it exited with code {process.exitcode}")
+            finally:
+                receive.close()
+                process.join()
+            if result[0] == "raise":
+                raise RuntimeError(f"figure {name!r} could not be written:\n{result[1]}")
+            self._store(name, caption, result)
+
+    def _store(self, name: str, caption: str, result: tuple[str, Any]) -> None:
+        kind, data = result
+        if kind == "error":
+            self.errors.append({"name": name, "reason": data})
             return
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        data = buffer.getvalue()
+        if kind == "none":
+            return
         self.dir.mkdir(parents=True, exist_ok=True)
         with atomic_output(self.dir / f"{name}.png") as fh:
             fh.write(data)

@@ -43,10 +43,25 @@ def _in_family(table, families) -> object:
     return table["feature_set"].map(set_family).isin(families)
 
 
+def _column_values(column) -> list:
+    """``[json_safe(v) for v in column]``, a whole float, integer or boolean column at once."""
+    kind = column.dtype.kind if isinstance(column.dtype, np.dtype) else None
+    if kind == "f":
+        return [v if math.isfinite(v) else None for v in column.to_numpy().tolist()]
+    if kind in ("i", "u", "b"):
+        return column.to_numpy().tolist()
+    return [json_safe(v) for v in column.tolist()]
+
+
 def records(frame) -> list[dict]:
+    """The rows of ``frame`` as JSON-ready dicts: ``[json_safe(r) for r in
+    frame.to_dict("records")]``, built column by column (the report's tables have
+    thousands of rows)."""
     if frame is None or len(frame) == 0:
         return []
-    return [json_safe(r) for r in frame.to_dict("records")]
+    keys = [str(k) for k in frame.columns]
+    columns = [_column_values(frame.iloc[:, j]) for j in range(frame.shape[1])]
+    return [dict(zip(keys, row, strict=True)) for row in zip(*columns, strict=True)]
 
 
 # --------------------------------------------------------------------------- numbers

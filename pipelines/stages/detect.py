@@ -289,9 +289,10 @@ def _usable_protocols(frame, protocols, y, groups) -> tuple[list[str], list[dict
     return usable, skipped
 
 
-def evaluate_features(features_path: str | Path, section: DetectSection, *, frame=None, n_jobs: int = 1):
+def evaluate_features(features_path: str | Path, section: DetectSection, *, frame=None, n_jobs: int | None = 1):
     """:func:`detect.evaluation.evaluate` of the configured detectors x feature sets x
-    protocols on the features table. A protocol the table cannot support (e.g. one wind
+    protocols on the features table, in ``n_jobs`` processes (None: one per core; the
+    results do not depend on it). A protocol the table cannot support (e.g. one wind
     only) is left out and listed in ``failures`` with the reason. The threshold detector
     uses ``section.threshold_feature`` on the feature sets that contain it and is evaluated
     on those only (on every set, choosing its feature on the training rows, when no set has
