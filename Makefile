@@ -41,6 +41,9 @@ bench: $(VENV)/.dev
 	$(PY) bench/simulate.py
 	$(VENV)/bin/gearcm simulate configs/paper.toml --out runs/bench/paper
 	$(PY) bench/features.py --paper runs/bench/paper
+	$(PY) bench/features_throughput.py --paper runs/bench/paper
+	$(PY) bench/evaluate.py
+	$(PY) bench/fleet.py
 	$(PY) bench/pipeline.py
 	$(PY) bench/impact_sweep.py
 	$(PY) -m bench.fuzz --examples 1000
