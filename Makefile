@@ -41,7 +41,6 @@ bench: $(VENV)/.dev
 	$(PY) bench/simulate.py
 	$(VENV)/bin/gearcm simulate configs/paper.toml --out runs/bench/paper
 	$(PY) bench/features.py --paper runs/bench/paper
-	$(PY) bench/features_throughput.py --paper runs/bench/paper
 	$(PY) bench/evaluate.py
 	$(PY) bench/fleet.py
 	$(PY) bench/pipeline.py
