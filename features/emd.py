@@ -327,57 +327,27 @@ def _spline_setup(xd, t, a, z):  # pragma: no cover - numba
 
 
 @njit(cache=True, error_model="numpy")
-def _spline_row(xi, yi, ell, t, a, z, m):  # pragma: no cover - numba
+def _spline_row(xi, yi, ell, t, a, z, m, h):  # pragma: no cover - numba
     """One data point (xi, yi) of ``fpcurf``: find its knot interval t(ell) <= xi < t(ell+1)
     (1-based ell, from the previous point's; t(ell+1) is t[ell]), evaluate its row of the
-    collocation matrix and rotate it into the triangle a, z (Givens, ``fprota``). Returns ell."""
+    collocation matrix into ``h`` (4,) and rotate it into the triangle a, z (Givens,
+    ``fprota``). Returns ell."""
     while not (xi < t[ell] or ell == m):
         ell += 1
-    h0, h1, h2, h3 = _bsplines(t[ell - 3], t[ell - 2], t[ell - 1], t[ell], t[ell + 1], t[ell + 2], xi)
+    h[0], h[1], h[2], h[3] = _bsplines(t[ell - 3], t[ell - 2], t[ell - 1], t[ell], t[ell + 1], t[ell + 2], xi)
     r = ell - 4  # rows ell-3 .. ell (1-based) take columns 1 .. 4 of the band
-    if h0 != 0.0:
-        co, si, dd = _givens(h0, a[r, 0])
-        a[r, 0] = dd
-        s = z[r]
-        z[r] = co * s + si * yi
-        yi = co * yi - si * s
-        s = a[r, 1]
-        a[r, 1] = co * s + si * h1
-        h1 = co * h1 - si * s
-        s = a[r, 2]
-        a[r, 2] = co * s + si * h2
-        h2 = co * h2 - si * s
-        s = a[r, 3]
-        a[r, 3] = co * s + si * h3
-        h3 = co * h3 - si * s
-    r += 1
-    if h1 != 0.0:
-        co, si, dd = _givens(h1, a[r, 0])
-        a[r, 0] = dd
-        s = z[r]
-        z[r] = co * s + si * yi
-        yi = co * yi - si * s
-        s = a[r, 1]
-        a[r, 1] = co * s + si * h2
-        h2 = co * h2 - si * s
-        s = a[r, 2]
-        a[r, 2] = co * s + si * h3
-        h3 = co * h3 - si * s
-    r += 1
-    if h2 != 0.0:
-        co, si, dd = _givens(h2, a[r, 0])
-        a[r, 0] = dd
-        s = z[r]
-        z[r] = co * s + si * yi
-        yi = co * yi - si * s
-        s = a[r, 1]
-        a[r, 1] = co * s + si * h3
-        h3 = co * h3 - si * s
-    r += 1
-    if h3 != 0.0:
-        co, si, dd = _givens(h3, a[r, 0])
-        a[r, 0] = dd
-        z[r] = co * z[r] + si * yi
+    for j in range(4):  # fpcurf's rotation of the new row into the band, column by column
+        if h[j] != 0.0:
+            co, si, dd = _givens(h[j], a[r, 0])
+            a[r, 0] = dd
+            s = z[r]
+            z[r] = co * s + si * yi
+            yi = co * yi - si * s
+            for i in range(1, 4 - j):
+                s = a[r, i]
+                a[r, i] = co * s + si * h[j + i]
+                h[j + i] = co * h[j + i] - si * s
+        r += 1
     return ell
 
 
@@ -405,9 +375,10 @@ def _interpolating_spline(xd, yd):  # pragma: no cover - numba
     a = np.empty((m, 4))
     z = np.empty(m)
     _spline_setup(xd, t, a, z)
+    h = np.empty(4)  # one row of the collocation matrix, reused point after point
     ell = 4
     for it in range(m):
-        ell = _spline_row(xd[it], yd[it], ell, t, a, z, m)
+        ell = _spline_row(xd[it], yd[it], ell, t, a, z, m, h)
     c[m - 1] = z[m - 1] / a[m - 1, 0]
     for i in range(m - 2, -1, -1):
         _back_substitution(i, a, z, c, m)

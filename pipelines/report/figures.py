@@ -321,15 +321,20 @@ def _roc(y, s):
     return fp / max(fp[-1], 1), tp / max(tp[-1], 1)
 
 
-def fig_roc(result, summary):
-    import matplotlib.pyplot as plt
-
+def _best_scores(result, summary):
+    """The summary's best combination, its protocol, and its per-window scores."""
     best = summary["best"]
     if best is None:
         raise ValueError("no best detector")
     protocol = best.get("protocol", "grouped_cv")
     s = result.scores
-    s = s[(s["detector"] == best["detector"]) & (s["protocol"] == protocol)]
+    return best, protocol, s[(s["detector"] == best["detector"]) & (s["protocol"] == protocol)]
+
+
+def fig_roc(result, summary):
+    import matplotlib.pyplot as plt
+
+    best, protocol, s = _best_scores(result, summary)
     sets = list(dict.fromkeys(s["feature_set"]))
     fig, axes = plt.subplots(
         1, 1 + len(sets), figsize=(4 + 2.4 * len(sets), 3.6), gridspec_kw={"width_ratios": [1.8] + [1] * len(sets)}
@@ -368,12 +373,7 @@ def fig_roc(result, summary):
 def fig_by(result, summary, column: str, frame, xlabel: str):
     import matplotlib.pyplot as plt
 
-    best = summary["best"]
-    if best is None:
-        raise ValueError("no best detector")
-    protocol = best.get("protocol", "grouped_cv")
-    s = result.scores
-    s = s[(s["detector"] == best["detector"]) & (s["protocol"] == protocol)]
+    best, protocol, s = _best_scores(result, summary)
     table = metric_by(
         s,
         column,
