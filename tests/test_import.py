@@ -324,7 +324,7 @@ def test_features_and_detectors_work_unchanged(sources, feature_tables, tmp_path
     kurtosis = train.groupby("label.health")["wavelet.1.kurtosis"].mean()
     assert kurtosis["cracked"] > kurtosis["healthy"] + 1.0
 
-    model = tmp_path / "model.joblib"
+    model = tmp_path / "model.skops"
     summary = train_model(feature_tables["train"], DetectSection(), model, detector="logistic", feature_set="wavelet")
     assert summary["training"]["n_recordings"] == 6
     verdicts = pd.concat([apply_model(model, feature_tables[name]) for name in ("test", "element")], ignore_index=True)
@@ -760,3 +760,280 @@ def test_empty_cells_that_are_not_the_exported_tail_stay_errors(tmp_path, conten
     index = write_index(tmp_path / "index.csv", [row("a.csv", "healthy", sample_rate_hz=FS)])
     with pytest.raises(DataError, match=message):
         import_dataset(index, tmp_path / "out", replace(CSV, column="a"))
+
+
+# --------------------------------------------------------------------------- several channels and a tacho
+
+
+def _cli():
+    from gearcm.pipelines.cli.app import user_errors
+
+    app = typer.Typer()
+    app.callback()(lambda: None)
+    app.command("import")(user_errors(import_command))
+    return app
+
+
+def test_the_spectraquest_layout_imports_one_channel_per_sensor_column(tmp_path):
+    """The four accelerometer columns of the SpectraQuest files, with the command of
+    docs/import.md: channels sensor_1..sensor_4 holding exactly the CSV's numbers."""
+    import shutil
+
+    shutil.copy(SPECTRAQUEST_EXCERPT, tmp_path / "h30hz0.csv")
+    index = write_index(tmp_path / "index.csv", [row("h30hz0.csv", "healthy")])
+    columns = ["sensor 1", "sensor 2", "sensor 3", "sensor 4"]
+    args = ["import", str(index), "--out", str(tmp_path / "sq")]
+    args += [a for c in columns for a in ("--column", c)] + ["--sample-rate", "12906", "--units", "1"]
+    result = CliRunner().invoke(_cli(), args)
+    assert result.exit_code == 0, result.output
+    assert (
+        "h30hz0: healthy, 2002 samples x 4 channels (sensor_1, sensor_2, sensor_3, sensor_4) at 12906 Hz"
+        in result.stdout
+    )
+    assert "dropped 2 trailing empty rows" in result.stdout
+
+    data_rows = [line.split(",") for line in SPECTRAQUEST_EXCERPT.read_text().splitlines()[1:-2]]
+    recording = read_recording(tmp_path / "sq" / "h30hz0.mcap")
+    assert sorted(recording.signals) == ["sensor_1", "sensor_2", "sensor_3", "sensor_4"]
+    for k in range(4):
+        signal = recording.signals[f"sensor_{k + 1}"]
+        np.testing.assert_array_equal(signal.samples, [float(cells[k]) for cells in data_rows])
+        assert signal.unit == "1" and signal.sample_rate == 12906.0
+    facts = recording.metadata["gearcm.import"]
+    assert json.loads(facts["signal_channels"]) == ["sensor_1", "sensor_2", "sensor_3", "sensor_4"]
+    assert json.loads(facts["columns"]) == columns
+    entry = json.loads((tmp_path / "sq" / "manifest.json").read_text())["recordings"][0]
+    assert entry["channels"] == ["sensor_1", "sensor_2", "sensor_3", "sensor_4"] and entry["n_samples"] == 2002
+
+
+def test_several_wav_channels_and_a_tacho_channel(tmp_path):
+    """--channel 0 --channel 1: one channel each, scaled alike; --tacho-channel 2 is kept as read."""
+    x = gear_vibration(False, seed=7)
+    pulses = (np.arange(N) % 40 == 0).astype(np.float64)  # 125 Hz, 5 per revolution of the 25 Hz shaft
+    pcm = np.round(np.column_stack([x / 20.0, -x / 40.0, 0.5 * pulses]) * 32767).astype(np.int16)
+    wavfile.write(tmp_path / "three.wav", int(FS), pcm)
+    index = write_index(tmp_path / "index.csv", [row("three.wav", "healthy")])
+    options = ImportOptions(channel=[0, 1], tacho_channel=2, pulses_per_revolution=5, scale=2.0, units="g")
+    manifest = import_dataset(index, tmp_path / "out", options)
+    assert manifest["recordings"][0]["channels"] == ["channel_0", "channel_1", "tacho"]
+    recording = read_recording(tmp_path / "out" / "three.mcap")
+    for k in (0, 1):
+        signal = recording.signals[f"channel_{k}"]
+        np.testing.assert_array_equal(signal.samples, pcm[:, k] / 32768.0 * 2.0 * 9.80665)
+        assert signal.unit == "m/s^2"
+    tacho = recording.signals["tacho"]
+    np.testing.assert_array_equal(tacho.samples, pcm[:, 2] / 32768.0)  # full scale 1.0, no --scale or --units
+    assert tacho.unit == "1" and tacho.n_samples == N and tacho.sample_rate == FS
+    facts = recording.metadata["gearcm.import"]
+    assert facts["channels"] == "[0, 1]" and facts["tacho_channel"] == "2"
+    assert facts["tacho_pulses_per_revolution"] == "5"
+    assert json.loads(facts["signal_channels"]) == ["channel_0", "channel_1"]
+
+
+def test_mat_matrix_signals_and_tacho(tmp_path):
+    """A 3 x N matrix (time along the longer axis): columns 0 and 2 signals, 1 the tacho."""
+    x = gear_vibration(True, seed=8)
+    pulses = (np.arange(N) % 200 == 0).astype(np.float64)
+    scipy.io.savemat(tmp_path / "m.mat", {"daq": np.vstack([x, pulses, 0.5 * x + 1.0])})
+    index = write_index(tmp_path / "index.csv", [row("m.mat", "cracked", sample_rate_hz=FS)])
+    import_dataset(index, tmp_path / "out", ImportOptions(channel=(0, 2), tacho_channel=1, units="mm/s^2"))
+    recording = read_recording(tmp_path / "out" / "m.mcap")
+    assert sorted(recording.signals) == ["channel_0", "channel_2", "tacho"]
+    np.testing.assert_array_equal(recording.signals["channel_0"].samples, x * 1e-3)
+    np.testing.assert_array_equal(recording.signals["channel_2"].samples, (0.5 * x + 1.0) * 1e-3)
+    np.testing.assert_array_equal(recording.signals["tacho"].samples, pulses)
+    assert recording.metadata["gearcm.import"]["tacho_pulses_per_revolution"] == "1"  # the default
+
+
+def test_tacho_column_round_trip_gives_the_shaft_speed(tmp_path):
+    """A CSV tacho column comes back bit for bit as the channel tacho, with its pulses per
+    revolution in gearcm.import (the option, or the row's index cell); the pulse times of
+    features.tsa then give the shaft frequency of the index row."""
+    from gearcm.features.tsa import shaft_frequency_from_pulses, tacho_pulse_times
+    from gearcm.simulate.recording import tacho_pulses
+
+    x = gear_vibration(False, seed=9)
+    shaft_angle = 2 * np.pi * (RPM / 60.0) * np.arange(N) / FS
+    for k in (2, 3):
+        frame = pd.DataFrame({"acc": x, "tach": 5.0 * tacho_pulses(shaft_angle, k)})
+        frame.to_csv(tmp_path / f"k{k}.csv", index=False, float_format="%.17g")
+    index = write_index(
+        tmp_path / "index.csv",
+        [row("k2.csv", "healthy"), row("k3.csv", "healthy", tacho_pulses_per_revolution=3)],
+    )
+    import_dataset(index, tmp_path / "out", replace(CSV, tacho_column="tach", pulses_per_revolution=2))
+    for k in (2, 3):
+        recording = read_recording(tmp_path / "out" / f"k{k}.mcap")
+        assert sorted(recording.signals) == ["acceleration", "tacho"]
+        np.testing.assert_array_equal(recording.signals["acceleration"].samples, x)
+        tacho = recording.signals["tacho"]
+        np.testing.assert_array_equal(tacho.samples, 5.0 * tacho_pulses(shaft_angle, k))
+        facts = recording.metadata["gearcm.import"]
+        assert facts["tacho_pulses_per_revolution"] == str(k) and facts["tacho_column"] == "tach"
+        assert facts["signal_channels"] == '["acceleration"]'
+        pulses_per_rev = int(facts["tacho_pulses_per_revolution"])
+        times = tacho_pulse_times(tacho.samples, tacho.sample_rate)
+        # pulses land on the first sample after each mark: within one sample period of it
+        assert shaft_frequency_from_pulses(times, pulses_per_rev) == pytest.approx(RPM / 60.0, rel=2 / N)
+
+
+@pytest.mark.parametrize(
+    "options, field, message",
+    [
+        (
+            dict(column=["sensor 1", "Sensor-1"]),
+            "column",
+            "columns 'sensor 1' and 'Sensor-1' both give the channel name 'sensor_1'",
+        ),
+        (dict(column=["a", "Tacho"]), "column", "column 'Tacho' gives the channel name 'tacho', which is reserved"),
+        (dict(column=["a", "shaft angle"]), "column", "gives the channel name 'shaft_angle', which is reserved"),
+        (dict(column=["a", "Wavelet"]), "column", "gives the channel name 'wavelet', which is reserved"),
+        (dict(column=["a", "GCM"]), "column", "gives the channel name 'gcm', which is reserved"),
+        (dict(column=["a", "all"]), "column", "gives the channel name 'all', which is reserved"),
+        (dict(column=["a", "(%)"]), "column", "column '(%)' gives no channel name"),
+        (dict(column="acc", tacho_column="ACC"), "tacho_column", "'ACC' is also a signal column"),
+        (dict(channel=[1, 1]), "channel", "channel 1 is given more than once"),
+        (dict(channel=[0, -1]), "channel", "expected an index >= 0, got -1"),
+        (dict(channel=[0, 1], tacho_channel=1), "tacho_channel", "1 is also a signal channel"),
+        (dict(tacho_channel=-2), "tacho_channel", "expected an index >= 0, got -2"),
+        (dict(pulses_per_revolution=0), "pulses_per_revolution", "expected a whole number >= 1, got 0"),
+    ],
+)
+def test_channel_name_collisions_are_usage_errors_naming_the_option(options, field, message):
+    with pytest.raises(ConfigError) as info:
+        ImportOptions(**options)
+    flag = {"column": "--column", "tacho_column": "--tacho-column", "channel": "--channel"}.get(
+        field, {"tacho_channel": "--tacho-channel", "pulses_per_revolution": "--pulses-per-revolution"}.get(field)
+    )
+    assert str(info.value).startswith(f"{flag}: ") and message in str(info.value)
+    assert info.value.field == field and info.value.exit_code == 2
+
+
+def test_the_command_line_refuses_colliding_columns(tmp_path):
+    index = write_index(tmp_path / "index.csv", [row("a.csv", "healthy")])
+    args = ["import", str(index), "--out", str(tmp_path / "o"), "--column", "acc x", "--column", "ACC-X"]
+    result = CliRunner().invoke(_cli(), args + ["--sample-rate", "5000"])
+    assert result.exit_code == 2
+    assert "--column: columns 'acc x' and 'ACC-X' both give the channel name 'acc_x'" in result.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_one_signal_is_acceleration_whatever_its_name(tmp_path):
+    """Reserved names concern channels named after columns: one column is `acceleration`."""
+    (tmp_path / "a.csv").write_text("tacho,x\n1,0\n2,0\n4,0\n")
+    index = write_index(tmp_path / "index.csv", [row("a.csv", "healthy", sample_rate_hz=FS)])
+    import_dataset(index, tmp_path / "out", ImportOptions(column=["tacho"]))
+    recording = read_recording(tmp_path / "out" / "a.mcap")
+    assert list(recording.signals) == ["acceleration"]
+    np.testing.assert_array_equal(recording.signals["acceleration"].samples, [1.0, 2.0, 4.0])
+
+
+def test_a_tacho_that_is_the_default_signal_channel_is_refused(tmp_path):
+    wavfile.write(tmp_path / "mono.wav", int(FS), gear_vibration(False, 3).astype(np.float32))
+    text, code = _bad(tmp_path, [row("mono.wav", "healthy")], ImportOptions(tacho_channel=0))
+    assert code == 1 and "mono.wav: the WAV file: --tacho-channel 0 is the signal channel too" in text
+
+
+def test_bad_cells_of_a_second_column_and_a_constant_tacho_name_them(tmp_path):
+    (tmp_path / "a.csv").write_text("p,q,t\n1,2,0\n3,x,1\n5,6,0\n")
+    text, _ = _bad(tmp_path, [row("a.csv", "healthy")], ImportOptions(column=["p", "q"], sample_rate=FS))
+    assert "a.csv: data row 2: non-numeric value 'x' in column 'q'" in text
+    (tmp_path / "a.csv").write_text("p,q,t\n1,2,0\n3,2,0\n5,2,0\n")
+    text, _ = _bad(tmp_path, [row("a.csv", "healthy")], ImportOptions(column=["p", "q"], sample_rate=FS))
+    assert "a.csv: the signal 'q' is constant (3 samples, all 2.0)" in text
+    text, _ = _bad(tmp_path, [row("a.csv", "healthy")], ImportOptions(column="p", tacho_column="t", sample_rate=FS))
+    assert "a.csv: the tacho signal is constant" in text
+    text, _ = _bad(tmp_path, [row("a.csv", "healthy")], ImportOptions(column="p", tacho_column="rpm", sample_rate=FS))
+    assert "a.csv: tacho column 'rpm' not found; available columns: p, q, t" in text
+
+
+# The import hashes of gearcm before --column / --channel could repeat and the tacho options
+# existed, for two index files and option sets (computed with that code's _import_hash:
+# section_hash of the index SHA-256 and dataclasses.asdict of its 11-field ImportOptions).
+OLD_IMPORT_HASHES = {
+    "csv": (
+        ImportOptions(column="acc", sample_rate=5000.0),
+        "27616de04ccf42e8d813f1850c3e3d916d5e120aea58fc38063629b0fab473d8",
+    ),
+    "wav": (
+        ImportOptions(channel=1, scale=2.0, units="g"),
+        "c42a885657e52097e5580e23c1507398dddf726a936b99b845051639b840832a",
+    ),
+}
+
+
+@pytest.mark.parametrize("fmt", sorted(OLD_IMPORT_HASHES))
+def test_a_single_signal_import_is_unchanged(tmp_path, fmt):
+    """One --column / --channel: the channel acceleration, the old options record and the old
+    import hash (so existing datasets are not refused as 'another config')."""
+    options, old_hash = OLD_IMPORT_HASHES[fmt]
+    (tmp_path / "index.csv").write_bytes(
+        f"file,health,shaft_speed_rpm,teeth_driving\na.{fmt},healthy,1500,20\n".encode()
+    )
+    x = gear_vibration(False, seed=11)
+    if fmt == "csv":
+        write_csv(tmp_path / "a.csv", x, time=False)
+    else:
+        wavfile.write(tmp_path / "a.wav", int(FS), np.column_stack([x, -x]).astype(np.float32))
+    manifest = import_dataset(tmp_path / "index.csv", tmp_path / "out", options)
+    assert manifest["dataset"]["config_hash"] == old_hash
+    assert manifest["dataset"]["options"] == {
+        "file_format": None,
+        "column": options.column,
+        "time_column": None,
+        "sample_rate": options.sample_rate,
+        "channel": options.channel,
+        "variable": None,
+        "topic": None,
+        "axis": None,
+        "element": None,
+        "units": options.units,
+        "scale": options.scale,
+    }
+    assert "channels" not in manifest["recordings"][0]
+    recording = read_recording(tmp_path / "out" / "a.mcap")
+    assert list(recording.signals) == ["acceleration"]
+    assert "tacho_pulses_per_revolution" not in recording.metadata["gearcm.import"]
+    # the same signal given as a one-element list is the same import
+    listed = replace(options, column=[options.column]) if fmt == "csv" else replace(options, channel=[1])
+    assert listed == options
+    assert import_dataset(tmp_path / "index.csv", tmp_path / "out", listed)["dataset"]["config_hash"] == old_hash
+
+
+def test_tacho_options_change_the_import_hash(tmp_path):
+    """An option added later is left out of the hash only while at its default."""
+    write_csv(tmp_path / "a.csv", gear_vibration(False, 1), time=False)
+    index = write_index(tmp_path / "index.csv", [row("a.csv", "healthy")])
+    base = import_dataset(index, tmp_path / "a", CSV)["dataset"]["config_hash"]
+    several = import_dataset(index, tmp_path / "b", replace(CSV, pulses_per_revolution=2))
+    assert several["dataset"]["config_hash"] != base and several["dataset"]["options"]["pulses_per_revolution"] == 2
+
+
+def test_a_recordings_table_takes_several_columns_and_a_tacho(tmp_path):
+    """[recordings] takes the new options as gearcm import does, refuses the same values
+    naming recordings.<field>, and an older table resolves (and so caches) as before."""
+    from gearcm.pipelines.config import load_config
+    from gearcm.pipelines.config.loader import resolved
+
+    config = tmp_path / "rig.toml"
+    config.write_text(RECORDINGS_RUN)
+    old = resolved(load_config(config)[0])["recordings"]
+    assert sorted(old) == [
+        "axis", "channel", "column", "element", "file_format", "index", "sample_rate", "scale", "time_column", "topic",
+        "units", "variable",
+    ]  # fmt: skip
+    config.write_text(
+        RECORDINGS_RUN.replace('column = "acc"', 'column = ["sensor 1", "sensor 2"]\ntacho_column = "tach"').replace(
+            'variable = "vib"', 'variable = "vib"\npulses_per_revolution = 2'
+        )
+    )
+    section = load_config(config)[0].recordings
+    options = ImportOptions(**section.model_dump(exclude={"index"}))  # as the run's import stage builds them
+    assert options.columns == ("sensor 1", "sensor 2") and options.tacho_column == "tach"
+    assert options.pulses_per_revolution == 2
+    config.write_text(RECORDINGS_RUN.replace('column = "acc"', 'column = ["Sensor 1", "sensor_1"]'))
+    with pytest.raises(ConfigError, match=r"recordings\.column: columns 'Sensor 1' and 'sensor_1' both give"):
+        load_config(config)
+    config.write_text(RECORDINGS_RUN.replace('variable = "vib"', 'variable = "vib"\nchannel = [0, -1]'))
+    with pytest.raises(ConfigError, match=r"recordings\.channel: expected an index >= 0, got -1"):
+        load_config(config)

@@ -23,14 +23,20 @@ def import_command(
     file_format: Annotated[
         str | None, typer.Option("--format", help="csv, wav, mat or mcap (default: by extension).")
     ] = None,
-    column: Annotated[str | None, typer.Option("--column", help="CSV: the column of the signal.")] = None,
+    column: Annotated[
+        list[str] | None,
+        typer.Option("--column", help="CSV: a signal column; repeat for one channel per column."),
+    ] = None,
     time_column: Annotated[
         str | None, typer.Option("--time-column", help="CSV: a time column (s) giving the sample rate.")
     ] = None,
     sample_rate: Annotated[
         float | None, typer.Option("--sample-rate", help="Sample rate, Hz (index column sample_rate_hz overrides).")
     ] = None,
-    channel: Annotated[int | None, typer.Option("--channel", help="WAV channel or MAT matrix column, from 0.")] = None,
+    channel: Annotated[
+        list[int] | None,
+        typer.Option("--channel", help="WAV channel or MAT matrix column, from 0; repeat for one channel each."),
+    ] = None,
     variable: Annotated[
         str | None, typer.Option("--variable", help="MAT: the variable (default: the only numeric one).")
     ] = None,
@@ -51,6 +57,19 @@ def import_command(
     scale: Annotated[
         float, typer.Option("--scale", help="Factor applied to the values first (e.g. a sensitivity).")
     ] = 1.0,
+    tacho_column: Annotated[
+        str | None, typer.Option("--tacho-column", help="CSV: a tacho pulse column, written as the channel tacho.")
+    ] = None,
+    tacho_channel: Annotated[
+        int | None, typer.Option("--tacho-channel", help="WAV / MAT: a tacho pulse channel, from 0.")
+    ] = None,
+    pulses_per_revolution: Annotated[
+        int,
+        typer.Option(
+            "--pulses-per-revolution",
+            help="Tacho pulses per shaft revolution (index column tacho_pulses_per_revolution overrides).",
+        ),
+    ] = 1,
     force: Annotated[bool, typer.Option("--force", help="Replace a different dataset in --out.")] = False,
     keep_going: Annotated[
         bool, typer.Option("--keep-going", help="Import the other rows when one fails; list the failures at the end.")
@@ -72,21 +91,26 @@ def import_command(
         element=element,
         units=units,
         scale=scale,
+        tacho_column=tacho_column,
+        tacho_channel=tacho_channel,
+        pulses_per_revolution=pulses_per_revolution,
     )
     manifest = import_dataset(index, out, options, force=force, keep_going=keep_going)
     _echo_summary(manifest, out)
 
 
 def _echo_summary(manifest: dict, out: Path) -> None:
-    """Print the recordings written: counts by health, then each one's samples and duration."""
+    """Print the recordings written: counts by health, then each one's samples, channels and duration."""
     recordings = manifest["recordings"]
     cracked = sum(1 for r in recordings if r["labels"]["health"] == "cracked")
     typer.echo(f"wrote {out}: {len(recordings)} recordings ({len(recordings) - cracked} healthy, {cracked} cracked)")
     for r in recordings:
         seconds = r["n_samples"] / r["sample_rate"]
+        channels = r.get("channels", [])  # listed only when there are several
+        shape = f" x {len(channels)} channels ({', '.join(channels)})" if channels else ""
         typer.echo(
-            f"  {r['labels']['recording_id']}: {r['labels']['health']}, {r['n_samples']} samples at {r['sample_rate']:g} Hz ({seconds:.3g} s)"
-            + "".join(f"; {note}" for note in r.get("notes", []))
+            f"  {r['labels']['recording_id']}: {r['labels']['health']}, {r['n_samples']} samples{shape} "
+            f"at {r['sample_rate']:g} Hz ({seconds:.3g} s)" + "".join(f"; {note}" for note in r.get("notes", []))
         )
 
 

@@ -3,12 +3,13 @@
 An *index CSV* lists the recordings, one row each: the source file, its health label, the
 shaft speed and the tooth counts, and any further label columns
 (:mod:`gearcm.pipelines.formats.recordings.index`). :func:`import_dataset` reads every
-source file into one 1-D float64 signal and its sample rate
-(:func:`~gearcm.pipelines.formats.recordings.read_source`), converts it to SI units and
-writes it as ``<recording_id>.mcap`` with the single channel ``acceleration`` (via
-:mod:`gearcm.pipelines.formats.mcap`), plus the ``manifest.json`` that ``gearcm simulate``
-writes, so that ``gearcm features`` and ``gearcm detect`` read an imported dataset exactly
-as a simulated one.
+source file into its named signal channels, an optional tacho pulse train, and their sample
+rate (:func:`~gearcm.pipelines.formats.recordings.read_source`), converts the signals to SI
+units and writes them as ``<recording_id>.mcap`` (via :mod:`gearcm.pipelines.formats.mcap`):
+one chosen signal is the channel ``acceleration``, several one channel each (``sensor_1``,
+``channel_2``...), the tacho the channel ``tacho``. It writes the ``manifest.json`` that
+``gearcm simulate`` writes too, so that ``gearcm features`` and ``gearcm detect`` read an
+imported dataset exactly as a simulated one.
 
 Errors: a bad command line or index *structure* is a :class:`ConfigError` (exit 2); a bad
 source file or index *row* a :class:`DataError` (exit 1), whose message names the file
@@ -21,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +32,11 @@ from gearcm.pipelines.errors import BatchFailures, DataError
 from gearcm.pipelines.formats.manifest import LIBRARY, MANIFEST, check_dataset_dir
 from gearcm.pipelines.formats.mcap import Recording, Signal, write_recording
 from gearcm.pipelines.formats.recordings import (
+    SIGNAL_NAME,
+    TACHO_NAME,
     ImportOptions,
     IndexRow,
-    SourceSignal,
+    SourceRecording,
     parse_index_row,
     read_index,
     read_source,
@@ -42,7 +44,6 @@ from gearcm.pipelines.formats.recordings import (
 
 __all__ = ["IMPORT_FORMAT", "SIGNAL_NAME", "ImportFailures", "import_dataset", "recording_metadata"]
 
-SIGNAL_NAME = "acceleration"
 IMPORT_FORMAT = "gearcm-import/1"
 
 
@@ -58,12 +59,19 @@ class ImportFailures(BatchFailures):
 
 
 def _import_hash(index_sha256: str, options: ImportOptions) -> str:
-    """Identity of an import: the index CSV's bytes and the options."""
-    return section_hash({"format": IMPORT_FORMAT, "index_sha256": index_sha256, "options": asdict(options)})
+    """Identity of an import: the index CSV's bytes and the options (their record, which
+    leaves out the options added later while at their defaults: an older command line
+    keeps its hash)."""
+    return section_hash({"format": IMPORT_FORMAT, "index_sha256": index_sha256, "options": options.record()})
+
+
+def _pulses_per_revolution(row: IndexRow, options: ImportOptions) -> int:
+    """Tacho pulses per shaft revolution of a row: its index cell, else the option."""
+    return row.tacho_pulses_per_revolution or options.pulses_per_revolution
 
 
 def recording_metadata(
-    row: IndexRow, signal: SourceSignal, options: ImportOptions, digest: str
+    row: IndexRow, source: SourceRecording, options: ImportOptions, digest: str
 ) -> dict[str, dict[str, str]]:
     """The MCAP metadata records of one imported recording (the keys the features stage reads).
 
@@ -71,8 +79,10 @@ def recording_metadata(
     ----------
     row : IndexRow
         The recording's row of the index CSV: labels, shaft speed, tooth counts.
-    signal : SourceSignal
-        The signal read from the row's file; its facts go to ``gearcm.import``.
+    source : SourceRecording
+        The channels read from the row's file; its facts go to ``gearcm.import``, with
+        ``signal_channels`` (a JSON list of the signal channels' names) and, with a tacho,
+        ``tacho_pulses_per_revolution``.
     options : ImportOptions
         The import options (units and scale are recorded).
     digest : str
@@ -96,7 +106,13 @@ def recording_metadata(
             "mesh_frequency_hz": json.dumps(row.shaft_frequency * row.teeth_driving),
         },
         "gearcm.import": {
-            **signal.facts,
+            **source.facts,
+            "signal_channels": json.dumps(list(source.signals)),
+            **(
+                {"tacho_pulses_per_revolution": str(_pulses_per_revolution(row, options))}
+                if source.tacho is not None
+                else {}
+            ),
             "source_file": row.source.name,
             "source_sha256": sha256_file(row.source),
             "units": options.units,
@@ -118,29 +134,33 @@ def _import_row(
     target = out / f"{row.recording_id}.mcap"
     if target.exists() and row.source.exists() and target.resolve() == row.source.resolve():
         raise DataError(f"{row.source}: would be overwritten by the imported recording; choose another --out")
-    signal = read_source(row.source, options, row.sample_rate if row.sample_rate is not None else options.sample_rate)
-    channel = Signal(SIGNAL_NAME, signal.samples, signal.sample_rate, options.stored_unit)
+    source = read_source(row.source, options, row.sample_rate if row.sample_rate is not None else options.sample_rate)
+    rate = source.sample_rate
+    signals = {name: Signal(name, x, rate, options.stored_unit) for name, x in source.signals.items()}
+    if source.tacho is not None:
+        signals[TACHO_NAME] = Signal(TACHO_NAME, source.tacho, rate, "1")
     recording = Recording(
-        {SIGNAL_NAME: channel},
-        recording_metadata(row, signal, options, digest),
+        signals,
+        recording_metadata(row, source, options, digest),
         {"index.csv": index_attachment},
     )
     sha = write_recording(target, recording, library=LIBRARY)
-    notes = _notes(signal)
+    notes = _notes(source)
     return {
         "file": target.name,
         "sha256": sha,
         "labels": dict(row.labels),
-        "sample_rate": signal.sample_rate,
-        "n_samples": int(channel.n_samples),
+        "sample_rate": rate,
+        "n_samples": int(next(iter(signals.values())).n_samples),
         "source_file": str(row.source),
+        **({"channels": list(signals)} if len(signals) > 1 else {}),  # one: acceleration, as ever
         **({"notes": notes} if notes else {}),
     }
 
 
-def _notes(signal: SourceSignal) -> list[str]:
+def _notes(source: SourceRecording) -> list[str]:
     """What the reader changed in the file's content, for the import summary."""
-    dropped = int(signal.facts.get("dropped_empty_rows", 0))
+    dropped = int(source.facts.get("dropped_empty_rows", 0))
     return [f"dropped {dropped} trailing empty row{'s' if dropped > 1 else ''}"] if dropped else []
 
 
@@ -157,8 +177,9 @@ def import_dataset(
 
     Writes ``<recording_id>.mcap`` per row and ``manifest.json`` (format
     ``gearcm-dataset/1``, ``dataset.source = "import"``, the index CSV's SHA-256, the
-    import hash as ``config_hash``). The old manifest is removed before any recording is
-    written, and the new one written last, so no manifest disagrees with its files.
+    import hash as ``config_hash``; an entry of a recording with several channels lists
+    them as ``channels``). The old manifest is removed before any recording is written, and
+    the new one written last, so no manifest disagrees with its files.
 
     Parameters
     ----------
@@ -226,7 +247,7 @@ def import_dataset(
                 "config_hash": digest,
                 "index": str(index_csv),
                 "index_sha256": index_sha,
-                "options": asdict(options),
+                "options": options.record(),
                 "run": index_csv.stem,
                 "n_recordings": len(entries),
             },

@@ -1,7 +1,8 @@
-"""CSV recordings: one value column of a text table with a header row.
+"""CSV recordings: value columns of a text table with a header row.
 
 A header row of column names, delimiter ``,``, ``;`` or tab (detected), ``#`` comment
-lines; the value column ``column`` (found exactly, then case-insensitively); the rate from
+lines; the value column ``column``, or several, and a ``tacho_column`` (each found exactly,
+then case-insensitively); the rate from
 ``sample_rate`` or from the uniform times (s) of ``time_column``, which must agree when
 both are given. Cells are parsed as exact decimals; the first empty, non-numeric or
 non-finite one is named with its data row. Rows at the end of the file whose cells are all
@@ -12,6 +13,8 @@ recorded in the facts (``dropped_empty_rows``); an empty row anywhere else stays
 from __future__ import annotations
 
 import csv
+import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -83,26 +86,33 @@ def _numbers(path: Path, cells: np.ndarray, column: str) -> np.ndarray:
 
 
 def read_csv_signal(
-    path: str | Path, column: str, *, time_column: str | None = None, sample_rate: float | None = None
+    path: str | Path,
+    column: str | Sequence[str],
+    *,
+    time_column: str | None = None,
+    sample_rate: float | None = None,
+    tacho_column: str | None = None,
 ) -> SourceSignal:
-    """Read the value column of a CSV file with a header row.
+    """Read the value column(s) of a CSV file with a header row.
 
     Parameters
     ----------
     path : str or Path
         The CSV file.
-    column : str
-        The value column (exact name, else case-insensitive).
+    column : str or sequence of str
+        The value column (exact name, else case-insensitive), or several.
     time_column : str, optional
         A time column (s, uniformly spaced) giving the sample rate.
     sample_rate : float, optional
         Hz; must agree with ``time_column`` when both are given.
+    tacho_column : str, optional
+        The column of a tachometer pulse train.
 
     Returns
     -------
     SourceSignal
-        Samples (n,) in the file's units, the rate, and the column, delimiter and rate
-        source as facts.
+        Samples (n,), or (n, k) for a sequence of k columns, in the file's units; the tacho
+        (n,) or None; the rate; and the column(s), delimiter and rate source as facts.
 
     Raises
     ------
@@ -117,9 +127,11 @@ def read_csv_signal(
     path = Path(path)
     delimiter, header = _sniff_delimiter(path)
     names = [n.strip() for n in next(csv.reader([header], delimiter=delimiter))]
-    value_name = _locate(path, names, column, "value")
+    single = isinstance(column, str)
+    value_names = [_locate(path, names, c, "value") for c in ([column] if single else column)]
     time_name = _locate(path, names, time_column, "time") if time_column else None
-    wanted = [value_name] + ([time_name] if time_name and time_name != value_name else [])
+    tacho_name = _locate(path, names, tacho_column, "tacho") if tacho_column else None
+    wanted = {*value_names, *(n for n in (time_name, tacho_name) if n)}
     try:
         frame = pd.read_csv(
             path,
@@ -139,9 +151,15 @@ def read_csv_signal(
     if dropped:
         frame = frame.iloc[: len(frame) - dropped]
     if len(frame) == 0:
-        raise DataError(f"{path}: no data rows below the header; expected samples in column {value_name!r}")
-    values = _numbers(path, frame[value_name].to_numpy(), value_name)
-    facts = {"column": value_name, "delimiter": delimiter}
+        raise DataError(f"{path}: no data rows below the header; expected samples in column {value_names[0]!r}")
+    columns = [_numbers(path, frame[name].to_numpy(), name) for name in value_names]
+    values = columns[0] if single else np.column_stack(columns)
+    facts = {"column": value_names[0]} if single else {"columns": json.dumps(value_names)}
+    facts["delimiter"] = delimiter
+    tacho = None
+    if tacho_name is not None:
+        tacho = _numbers(path, frame[tacho_name].to_numpy(), tacho_name)
+        facts["tacho_column"] = tacho_name
     if dropped:
         facts["dropped_empty_rows"] = str(dropped)
     if time_name is None:
@@ -150,9 +168,9 @@ def read_csv_signal(
                 f"{path}: a CSV file needs its sample rate: give --sample-rate HZ, a sample_rate_hz "
                 "column in the index, or --time-column NAME"
             )
-        return SourceSignal(values, float(sample_rate), {**facts, "sample_rate_source": "given"})
+        return SourceSignal(values, float(sample_rate), {**facts, "sample_rate_source": "given"}, tacho)
     times = _numbers(path, frame[time_name].to_numpy(), time_name)
     rate = rate_from_times(times, f"{path}: time column {time_name!r}")
     check_given_rate(path, rate, sample_rate, f"time column {time_name!r}")
     facts.update(time_column=time_name, sample_rate_source="time column", start_time_s=repr(float(times[0])))
-    return SourceSignal(values, float(sample_rate) if sample_rate is not None else rate, facts)
+    return SourceSignal(values, float(sample_rate) if sample_rate is not None else rate, facts, tacho)

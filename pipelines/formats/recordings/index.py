@@ -29,6 +29,8 @@ INDEX_COLUMNS = {
     "teeth_driven": "tooth count of the mating gear (optional)",
     "recording_id": "name of the recording and its .mcap file (optional; default: the file's stem)",
     "sample_rate_hz": "sample rate of this row's file, Hz (optional; overrides --sample-rate)",
+    "tacho_pulses_per_revolution": "tacho pulses per shaft revolution of this row's file "
+    "(optional; a whole number >= 1; overrides --pulses-per-revolution)",
 }
 _REQUIRED = ("file", "health", "shaft_speed_rpm", "teeth_driving")
 _HEALTH = ("healthy", "cracked")
@@ -50,6 +52,7 @@ class IndexRow:
     teeth_driven: int | None
     sample_rate: float | None
     labels: dict[str, str]
+    tacho_pulses_per_revolution: int | None = None
 
     @property
     def shaft_frequency(self) -> float:
@@ -184,4 +187,7 @@ def parse_index_row(index_csv: Path, line: int, cells: dict[str, str]) -> IndexR
         teeth_driven=_positive(where, cells, "teeth_driven", required=False, integer=True),
         sample_rate=_positive(where, cells, "sample_rate_hz", required=False),
         labels=labels,
+        tacho_pulses_per_revolution=_positive(
+            where, cells, "tacho_pulses_per_revolution", required=False, integer=True
+        ),
     )

@@ -2,19 +2,20 @@
 
 MATLAB v4 to v7 files; v7.3 files are HDF5 and refused with a hint. The numeric
 ``variable`` (default: the only one); a matrix is one signal per row or column, time along
-its longer axis, ``channel`` picks one; the rate must be given (.mat files have no
-standard place for it).
+its longer axis, ``channel`` picks one, or several, and ``tacho_channel`` a tachometer pulse
+train; the rate must be given (.mat files have no standard place for it).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.formats.recordings.options import SourceSignal
-from gearcm.pipelines.formats.recordings.sampling import pick_channel
+from gearcm.pipelines.formats.recordings.sampling import pick_channels
 
 __all__ = ["read_mat_signal"]
 
@@ -35,9 +36,14 @@ def _mat_variables(path: Path) -> list[tuple[str, tuple, str]]:
 
 
 def read_mat_signal(
-    path: str | Path, *, variable: str | None = None, channel: int | None = None, sample_rate: float | None = None
+    path: str | Path,
+    *,
+    variable: str | None = None,
+    channel: int | Sequence[int] | None = None,
+    sample_rate: float | None = None,
+    tacho_channel: int | None = None,
 ) -> SourceSignal:
-    """Read a numeric variable of a MATLAB .mat file (v4 to v7) as one signal.
+    """Read a numeric variable of a MATLAB .mat file (v4 to v7) as one signal, or several.
 
     Parameters
     ----------
@@ -45,16 +51,20 @@ def read_mat_signal(
         The .mat file.
     variable : str, optional
         The variable; default: the file's only numeric one.
-    channel : int, optional
-        The signal of a matrix (one per row or column, time along its longer axis), from 0.
+    channel : int or sequence of int, optional
+        The signal of a matrix (one per row or column, time along its longer axis), from 0,
+        or a sequence of them.
     sample_rate : float, optional
         Hz; required in fact (.mat files have no standard place for it): without it,
         ConfigError once the file itself has been checked.
+    tacho_channel : int, optional
+        The matrix column of a tachometer pulse train.
 
     Returns
     -------
     SourceSignal
-        Samples (n,), the given rate, and the variable, channel and type as facts.
+        Samples (n,), or (n, k) for a sequence of k channels; the tacho (n,) or None; the
+        given rate; and the variable, channel(s) and type as facts.
 
     Raises
     ------
@@ -86,10 +96,12 @@ def read_mat_signal(
         raise DataError(f"{path}: variable {variable!r} has shape {data.shape}; expected a vector or a matrix")
     if data.ndim == 2 and data.shape[0] < data.shape[1]:
         data = data.T  # time along the longer axis
-    values, chosen = pick_channel(path, data, channel, f"variable {variable!r}", "--channel")
+    values, tacho, chosen = pick_channels(path, data, channel, tacho_channel, f"variable {variable!r}")
     if sample_rate is None:
         raise ConfigError(
             f"{path}: a .mat file needs its sample rate: give --sample-rate HZ or a sample_rate_hz column in the index"
         )
-    facts = {"variable": variable, "channel": chosen, "mat_dtype": str(data.dtype), "sample_rate_source": "given"}
-    return SourceSignal(values.astype(np.float64), float(sample_rate), facts)
+    facts = {"variable": variable, **chosen, "mat_dtype": str(data.dtype), "sample_rate_source": "given"}
+    return SourceSignal(
+        values.astype(np.float64), float(sample_rate), facts, None if tacho is None else tacho.astype(np.float64)
+    )

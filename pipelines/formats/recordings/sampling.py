@@ -8,6 +8,8 @@ from time stamps needs them uniform to :data:`STAMP_TOLERANCE` sample periods.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,15 @@ import numpy as np
 from gearcm.pipelines.errors import DataError
 from gearcm.pipelines.formats.torque import first_non_increasing
 
-__all__ = ["RATE_TOLERANCE", "STAMP_TOLERANCE", "check_given_rate", "check_samples", "pick_channel", "rate_from_times"]
+__all__ = [
+    "RATE_TOLERANCE",
+    "STAMP_TOLERANCE",
+    "check_given_rate",
+    "check_samples",
+    "pick_channel",
+    "pick_channels",
+    "rate_from_times",
+]
 
 RATE_TOLERANCE = 1e-3  # relative: a given rate vs the file's own
 STAMP_TOLERANCE = 0.1  # sample periods: how far a time stamp may lie off the uniform grid
@@ -165,3 +175,58 @@ def pick_channel(path: Path, data: np.ndarray, channel: int | None, what: str, o
     if channel >= count:
         raise DataError(f"{path}: {what} has {count} channels; {option} {channel} is out of range (0..{count - 1})")
     return data[:, channel], str(channel)
+
+
+def pick_channels(
+    path: Path,
+    data: np.ndarray,
+    channel: int | Sequence[int] | None,
+    tacho_channel: int | None,
+    what: str,
+) -> tuple[np.ndarray, np.ndarray | None, dict[str, str]]:
+    """The signal channel(s) and the tacho channel of a one- or multi-channel signal.
+
+    Parameters
+    ----------
+    path : Path
+        The source file, for the message.
+    data : ndarray, shape (n,) or (n, c)
+        The signal, time along the first axis.
+    channel : int, sequence of int, or None
+        The signal channel (None: the only one), or several.
+    tacho_channel : int or None
+        The channel of a tacho pulse train, or None.
+    what : str
+        What ``data`` is, for the message.
+
+    Returns
+    -------
+    samples : ndarray, shape (n,) or (n, k)
+        One column per channel of a sequence ``channel``; 1-D otherwise.
+    tacho : ndarray, shape (n,), or None
+    facts : dict of str to str
+        ``channel`` (the one taken) or ``channels`` (a JSON list), and ``tacho_channel``.
+
+    Raises
+    ------
+    DataError
+        As :func:`pick_channel` (naming ``--channel`` or ``--tacho-channel``), or when the
+        tacho channel is the signal channel taken by default.
+    """
+    if channel is None or isinstance(channel, (int, np.integer)):
+        samples, chosen = pick_channel(path, data, channel, what, "--channel")
+        facts = {"channel": chosen}
+        taken = {int(chosen)}
+    else:
+        picked = [pick_channel(path, data, c, what, "--channel") for c in channel]
+        samples = np.column_stack([values for values, _chosen in picked])
+        chosen_list = [int(chosen) for _values, chosen in picked]
+        facts, taken = {"channels": json.dumps(chosen_list)}, set(chosen_list)
+    if tacho_channel is None:
+        return samples, None, facts
+    tacho, chosen = pick_channel(path, data, tacho_channel, what, "--tacho-channel")
+    if int(chosen) in taken:
+        raise DataError(
+            f"{path}: {what}: --tacho-channel {tacho_channel} is the signal channel too; choose the signal with --channel"
+        )
+    return samples, tacho, {**facts, "tacho_channel": chosen}
