@@ -45,6 +45,7 @@ bench: $(VENV)/.dev
 	$(PY) bench/fleet.py
 	$(PY) bench/pipeline.py
 	$(PY) bench/impact_sweep.py
+	$(PY) bench/order_tracking.py
 	$(PY) -m bench.fuzz --examples 1000
 
 clean:
