@@ -76,15 +76,20 @@ def tacho_pulse_times(
     """Rising-edge times (s) of a tachometer pulse train.
 
     tacho: (n,) samples (V or any unit); sample_rate in Hz. An edge is a rise through
-    ``threshold`` (default: midway between the 1st and 99th percentiles) after the signal has
-    been below threshold - h, counted when it reaches threshold + h (Schmitt trigger,
-    h = hysteresis x (p99 - p1)). The time is interpolated linearly between the two samples
-    around the threshold crossing: t = (j + (thr - x_j) / (x_{j+1} - x_j)) / fs.
+    ``threshold`` (default: midway between the 1st and 99th percentiles p1, p99; when they
+    span less than half the range, as for short pulses on about 1 % of the samples or fewer
+    like the simulator's one-sample pulses, the minimum and maximum stand for them) after the
+    signal has been below threshold - h, counted when it reaches threshold + h (Schmitt
+    trigger, h = hysteresis x (p99 - p1)). The time is interpolated linearly between the two
+    samples around the threshold crossing: t = (j + (thr - x_j) / (x_{j+1} - x_j)) / fs.
     """
     x = np.asarray(tacho, dtype=float)
     if x.ndim != 1 or x.size < 2:
         raise ValueError(f"tacho must be one-dimensional with >= 2 samples, got {x.shape}")
     lo_p, hi_p = np.percentile(x, [1.0, 99.0])
+    low, high = float(x.min()), float(x.max())
+    if hi_p - lo_p < 0.5 * (high - low):  # sparse pulses: the percentiles see (mostly) the baseline
+        lo_p, hi_p = low, high
     span = hi_p - lo_p
     if not span > 0:
         return np.zeros(0)

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from gearcm.detect.features import feature_columns
 from gearcm.pipelines.cli import app
 from gearcm.pipelines.common import section_hash, sha256_file
-from gearcm.pipelines.config import load_config, parse_config
+from gearcm.pipelines.config import load_config, parse_config, resolved
 from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.formats.tables import read_features
 from gearcm.pipelines.stages.features import extract_features
@@ -85,7 +85,7 @@ def test_one_row_per_window_with_labels_and_provenance(dataset, tmp_path: Path):
     shares = frame[[f"wavelet.{lv}.energy_share" for lv in ("1", "2", "3", "4", "approx")]].sum(axis=1)
     np.testing.assert_allclose(shares, 1.0, rtol=1e-9)
     assert provenance["gearcm.dataset_manifest_sha256"] == sha256_file(data / "manifest.json")
-    assert provenance["gearcm.features_config_hash"] == section_hash(config.features.model_dump(mode="json"))
+    assert provenance["gearcm.features_config_hash"] == section_hash(resolved(config)["features"])
     assert json.loads(provenance["gearcm.features_config"])["windows"]["levels"] == 4
 
 

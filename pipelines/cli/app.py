@@ -32,7 +32,9 @@ def stderr_console():
 
 
 def _fail(message: str, code: int) -> None:
-    stderr_console().print(f"[bold red]error:[/] {message}", markup=True, soft_wrap=True)
+    from rich.markup import escape  # a message may hold "[features]": text, not a style
+
+    stderr_console().print(f"[bold red]error:[/] {escape(message)}", markup=True, soft_wrap=True)
     raise typer.Exit(code)
 
 
