@@ -5,6 +5,8 @@ arrays / DataFrames / dataclasses out; no file I/O, no global state.
 
 - :mod:`detect.features`: feature sets of a table and the design matrix (NaN policy);
 - :mod:`detect.groups`: labels, physical-recording groups (the CV unit), twin handling;
+- :mod:`detect.conditions`: condition-aware detection (a healthy baseline over load/speed);
+- :mod:`detect.thresholds`: conformal and Youden thresholds, calibration-set sizes;
 - :mod:`detect.detectors`: supervised, novelty and threshold detectors with one contract
   (score higher = more damaged, verdicts at training-chosen thresholds, explanations);
 - :mod:`detect.forests`: scikit-learn's random and isolation forests fitted and scored
@@ -14,8 +16,9 @@ arrays / DataFrames / dataclasses out; no file I/O, no global state.
 - :mod:`detect.synthetic`: synthetic tables with the paper grid's twin structure.
 """
 
+from .conditions import ConditionAwareDetector, condition_values
 from .detectability import best_detector_per_feature_set, detectability_map, minimum_detectable_severity
-from .detectors import DETECTORS, ThresholdDetector, aggregate_by_recording, make_detector
+from .detectors import DETECTORS, CalibrationSizeError, ThresholdDetector, aggregate_by_recording, make_detector
 from .evaluation import (
     PROTOCOLS,
     DetectorSpec,
@@ -36,6 +39,9 @@ __all__ = [
     "EvaluationParams",
     "EvaluationResult",
     "ThresholdDetector",
+    "CalibrationSizeError",
+    "ConditionAwareDetector",
+    "condition_values",
     "aggregate_by_recording",
     "best_detector_per_feature_set",
     "check_no_leakage",

@@ -29,19 +29,37 @@ Families and how the threshold is chosen:
   :class:`MahalanobisDetector`, :class:`LOFDetector`): fitted on the HEALTHY training rows
   only (y == 0; all rows when y is None); cracked training rows are ignored. The threshold
   is the conformal order statistic of healthy calibration scores for the target
-  ``false_alarm_rate`` alpha (:func:`conformal_threshold`). Calibration scores:
-  ``"cross_fit"`` -- out-of-fold scores of the training healthy rows from models fitted on
-  the other folds (``calibration_folds`` folds over ``groups`` when given, so that windows
-  and identical twins of one recording are never scored by a model that saw them);
-  ``"in_sample"`` -- the final model's scores of its own training rows (optimistic for
-  flexible models: fresh healthy data then exceeds the threshold more often than alpha).
-  In a simulation with 6 healthy recordings x 4 windows in 3 identical copies (the twins)
-  and alpha = 5 %, the false-alarm rate on fresh healthy windows was, in-sample / cross-fit:
-  p = 7: forest 4.5 / 2.1 %, LOF 7 / 6 %, Mahalanobis 21 / 1.4 %, one-class SVM 65 / 2.3 %;
-  p = 120: forest 11 / 0.4 %, LOF 17 / 2.5 %, Mahalanobis 100 / 0.1 %, one-class SVM
-  99 / 0.5 %. Cross-fitting is therefore the default for every novelty detector; it errs
-  low (fold models see fewer rows, so held-out calibration scores are more spread than
-  the final model's scores of fresh data), increasingly so as p grows.
+  ``false_alarm_rate`` alpha (:func:`conformal_threshold`); with fewer than
+  ``calibration_rows_needed(alpha)`` healthy rows (19 for 5 %) ``fit`` raises
+  :class:`CalibrationSizeError` saying so. Calibration scores (``calibration``):
+  cross-fit -- out-of-fold scores of the training healthy rows from models fitted on the
+  other folds (``calibration_folds`` folds over ``groups`` when given, so that windows and
+  identical twins of one recording are never scored by a model that saw them); the
+  detector then scores with one model refitted on every healthy row (``"cross_fit"``) or
+  with the fold models themselves (``"cross_fit_folds"``: the same models that scored the
+  calibration rows); ``"in_sample"`` -- one model's scores of its own training rows
+  (optimistic for flexible models: fresh healthy data then exceeds the threshold more often
+  than alpha). In a simulation with 6 healthy recordings x 4 windows in 3 identical copies
+  (the twins) and alpha = 5 %, the false-alarm rate on fresh healthy windows was, in-sample
+  / cross-fit: p = 7: forest 4.5 / 2.1 %, LOF 7 / 6 %, Mahalanobis 21 / 1.4 %, one-class SVM
+  65 / 2.3 %; p = 120: forest 11 / 0.4 %, LOF 17 / 2.5 %, Mahalanobis 100 / 0.1 %, one-class
+  SVM 99 / 0.5 %. Which model scores is chosen per detector by measurement
+  (docs/conditions.md): a refitted Ledoit-Wolf distance, fitted on more rows and so less
+  shrunk, gives fresh rows larger distances than its fold models gave the held-out rows --
+  with 200 features and 60 healthy windows (a 3-factor Gaussian model) 22 % false alarms
+  at a 5 % target, 62 % with 500 features, against 3-4 % when the fold models score;
+  the refitted one-class SVM raised 56 % at a 25 % target (two Gaussian blobs), 20 % with
+  its fold models. So the Mahalanobis detector (median of the fold models' distances), the
+  one-class SVM and the isolation forest (mean of the fold models' scores) default to
+  ``"cross_fit_folds"``, LOF, calibrated both ways and better at ranking when refitted, to
+  ``"cross_fit"``. Cross-fitting errs low (fold models see fewer rows): 2-6 % at 5 % in
+  those simulations.
+  Preprocessing, fitted with every model on its healthy rows: SimpleImputer(median) ->
+  ``scaling`` ("standard": StandardScaler; "rank": :class:`HealthyNormalScores`, which
+  bounds what one feature can add) -> PCA(``n_components``) when set (an int or a variance
+  fraction; None by default, measured not to be needed for calibration once the fold models
+  score, and to cost ranking on the paper grid). With
+  :class:`detect.conditions.ConditionAwareDetector` a condition baseline comes first.
 - **threshold** (:class:`ThresholdDetector`): one feature, robust z against the healthy
   training rows, threshold as for novelty detectors (in-sample: only a median and a MAD are
   fitted).
@@ -53,13 +71,16 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from contextlib import contextmanager
 
 import numpy as np
 import pandas as pd
 from scipy import sparse
+from scipy.special import ndtri
 from scipy.stats import rankdata
-from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin, clone
+from sklearn.decomposition import PCA
 from sklearn.ensemble import IsolationForest, RandomForestClassifier
 from sklearn.exceptions import NotFittedError
 from sklearn.impute import SimpleImputer
@@ -73,7 +94,15 @@ from sklearn.utils import Tags
 from sklearn.utils.multiclass import type_of_target
 from sklearn.utils.validation import column_or_1d
 
+from .conditions import ConditionAwareDetector
 from .forests import fit_isolation_forest, fit_random_forest, predict_proba_random_forest, score_isolation_forest
+from .thresholds import (
+    CalibrationSizeError,
+    calibration_rows_needed,
+    check_calibration_rows,
+    conformal_threshold,
+    youden_threshold,
+)
 
 __all__ = [
     "Detector",
@@ -88,6 +117,9 @@ __all__ = [
     "DETECTORS",
     "make_detector",
     "conformal_threshold",
+    "calibration_rows_needed",
+    "check_calibration_rows",
+    "CalibrationSizeError",
     "youden_threshold",
     "aggregate_by_recording",
 ]
@@ -112,6 +144,49 @@ def _kept_mask(imputer: SimpleImputer) -> np.ndarray:
     return ~np.isnan(np.asarray(imputer.statistics_, dtype=float))
 
 
+class HealthyNormalScores(TransformerMixin, BaseEstimator):
+    """Each feature replaced by the normal score of its mid-rank among the fitting (healthy) rows.
+
+    With h_(1) <= ... <= h_(n) a feature's fitting values, z(x) = Phi^-1(u), u = (#{h < x} +
+    #{h <= x} + 1) / (2 (n + 1)): the healthy rows become about N(0, 1) whatever their
+    distribution, ties (a point mass) get their mid-rank (a feature constant on the healthy
+    rows maps to 0 there), and a value beyond the healthy range saturates at
+    |z| = Phi^-1(1 - 1/(2(n + 1))) (2.6 for n = 100). So no single feature can carry an
+    unbounded score: a feature that is (nearly) constant on healthy rows -- an argmax
+    frequency that jumps one bin, a mode count that is 0 in every healthy window -- adds at
+    most that much, as a standardised value would add (x - mean) / sd with sd near 0.
+    (A Gaussian-copula view of the features: the detector then models their dependence.)
+    fit(H (n, p) without NaN); transform(A (m, p)) -> (m, p).
+    """
+
+    def fit(self, H, y=None):
+        self.sorted_ = np.sort(np.asarray(H, dtype=float), axis=0)
+        return self
+
+    def transform(self, A):
+        A = np.asarray(A, dtype=float)
+        S = self.sorted_
+        n = S.shape[0]
+        u = np.empty(A.shape)
+        for j in range(A.shape[1]):  # one binary search per feature, vectorised over rows
+            below = np.searchsorted(S[:, j], A[:, j], side="left")
+            at_or_below = np.searchsorted(S[:, j], A[:, j], side="right")
+            u[:, j] = (below + at_or_below + 1) / (2.0 * (n + 1))
+        return ndtri(u)
+
+
+def _reducer(n_components, n_rows: int, n_features: int) -> PCA:
+    """PCA of the (scaled) healthy rows keeping ``n_components`` components: an int (capped at
+    min(n_rows - 1, n_features)) or a fraction in (0, 1) of the healthy variance."""
+    if isinstance(n_components, (int, np.integer)) and not isinstance(n_components, bool):
+        if n_components < 1:
+            raise ValueError(f"n_components must be >= 1 or a fraction in (0, 1), got {n_components!r}")
+        return PCA(n_components=int(min(n_components, max(n_rows - 1, 1), n_features)), svd_solver="full")
+    if isinstance(n_components, float) and 0.0 < n_components < 1.0:
+        return PCA(n_components=float(n_components), svd_solver="full")
+    raise ValueError(f"n_components must be None, an int >= 1 or a fraction in (0, 1), got {n_components!r}")
+
+
 def _target_kind(y: np.ndarray) -> str:
     """What a rejected y holds, for the error message ("a continuous target", "the labels [1, 2]")."""
     try:
@@ -122,43 +197,6 @@ def _target_kind(y: np.ndarray) -> str:
     if kind == "binary":
         return f"the labels {sorted(np.unique(y).tolist())}"
     return f"a {kind} target"
-
-
-# --------------------------------------------------------------------------- thresholds
-
-
-def conformal_threshold(healthy_scores, false_alarm_rate: float) -> float:
-    """Threshold t on damage scores with false-alarm rate at most alpha on fresh healthy data.
-
-    healthy_scores: (n,) calibration scores of healthy rows (NaN ignored). With s_(1) <= ...
-    <= s_(n) sorted, t = s_(k), k = ceil((n + 1)(1 - alpha)), capped at n; a row is flagged
-    when its score is > t. For exchangeable, continuous scores P(fresh score > t) =
-    (n + 1 - k) / (n + 1) <= alpha (the split-conformal guarantee); when k is capped
-    (n < 1/alpha - 1) the rate is 1 / (n + 1), above alpha.
-    """
-    alpha = float(false_alarm_rate)
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"false_alarm_rate must be in (0, 1), got {false_alarm_rate!r}")
-    s = np.sort(np.asarray(healthy_scores, dtype=float))
-    s = s[np.isfinite(s)]
-    if s.size == 0:
-        raise ValueError("no finite healthy calibration scores to set a threshold")
-    k = min(max(math.ceil((s.size + 1) * (1.0 - alpha) - 1e-12), 1), s.size)
-    return float(s[k - 1])
-
-
-def youden_threshold(scores, y) -> float:
-    """Threshold t (flag when score > t) maximising TPR - FPR on (scores, y), placed midway
-    between adjacent distinct scores; among equally good cut points the middle one."""
-    s = np.asarray(scores, dtype=float)
-    y = np.asarray(y).astype(int)
-    values = np.unique(s)
-    cuts = np.concatenate([[values[0] - 1.0], (values[:-1] + values[1:]) / 2.0, [values[-1] + 1.0]])
-    pos, neg = max(int(y.sum()), 1), max(int((1 - y).sum()), 1)
-    flagged = s[None, :] > cuts[:, None]
-    j = (flagged & (y == 1)).sum(axis=1) / pos - (flagged & (y == 0)).sum(axis=1) / neg
-    best = np.flatnonzero(j >= j.max() - 1e-12)
-    return float(cuts[best[len(best) // 2]])
 
 
 # --------------------------------------------------------------------------- base class
@@ -329,8 +367,37 @@ class Detector(ClassifierMixin, BaseEstimator):
         )
 
     # -- shared helpers
+    #: set by :class:`detect.conditions.ConditionAwareDetector` on its own clone of a detector: a
+    #: :class:`detect.conditions.ConditionResiduals` step that then starts every pipeline of this
+    #: detector (refitted with each model, on that model's healthy rows); None: no condition
+    _condition_step = None
+
+    def _head(self) -> list:
+        """The pipeline steps before imputation: the condition baseline, when there is one."""
+        return [] if self._condition_step is None else [("baseline", clone(self._condition_step))]
+
+    def _feature_positions(self) -> np.ndarray:
+        """Positions in X of the columns the pipelines impute (every column but the conditions)."""
+        columns = np.arange(self.n_features_in_)
+        if self._condition_step is None:
+            return columns
+        return np.setdiff1d(columns, np.asarray(self._condition_step.columns, dtype=int))
+
+    def _models(self) -> list:
+        """The fitted models: one, or the cross-fit fold models whose mean score is the score."""
+        return self.model_ if isinstance(self.model_, list) else [self.model_]
+
+    @staticmethod
+    def _imputer_of(model) -> SimpleImputer:
+        return model.named_steps["impute"]
+
     def _used_mask(self) -> np.ndarray:
-        return np.ones(self.n_features_in_, dtype=bool)
+        """(n_features_in_,) bool: the columns some model uses (not the conditions, nor the
+        columns every imputer dropped as all-NaN)."""
+        kept = np.any([_kept_mask(self._imputer_of(m)) for m in self._models()], axis=0)
+        mask = np.zeros(self.n_features_in_, dtype=bool)
+        mask[self._feature_positions()[kept]] = True
+        return mask
 
     def _occlusion(self, A: np.ndarray, reference: np.ndarray, max_cells: int = 2_000_000) -> np.ndarray:
         """contribution_ij = score(x_i) - score(x_i with feature j set to reference_j)."""
@@ -376,9 +443,6 @@ class _SupervisedDetector(Detector):
     def _fit_pipeline(model: Pipeline, A, y) -> None:
         model.fit(A, y)
 
-    def _used_mask(self) -> np.ndarray:
-        return _kept_mask(self.model_.steps[0][1])
-
 
 class LogisticDetector(_SupervisedDetector):
     """L2 logistic regression: score = log-odds of "cracked" (n,).
@@ -398,6 +462,7 @@ class LogisticDetector(_SupervisedDetector):
     def _pipeline(self) -> Pipeline:
         return Pipeline(
             [
+                *self._head(),
                 ("impute", _imputer()),
                 ("scale", StandardScaler()),
                 ("model", LogisticRegression(C=self.C, class_weight=self.class_weight, max_iter=self.max_iter)),
@@ -461,16 +526,16 @@ class RandomForestDetector(_SupervisedDetector):
             random_state=self.random_state,
             n_jobs=self.n_jobs,
         )
-        return Pipeline([("impute", _imputer()), ("model", forest)])
+        return Pipeline([*self._head(), ("impute", _imputer()), ("model", forest)])
 
     @staticmethod
     def _fit_pipeline(model: Pipeline, A, y) -> None:
         # model.fit(A, y), with the forest grown by fit_random_forest (the same trees, faster)
-        fit_random_forest(model[-1], model[0].fit_transform(A, y), y)
+        fit_random_forest(model[-1], model[:-1].fit_transform(A, y), y)
 
     def _score(self, A):
         # self.model_.predict_proba(A)[:, 1], by predict_proba_random_forest (the same values, faster)
-        return predict_proba_random_forest(self.model_[-1], self.model_[0].transform(A))[:, 1]
+        return predict_proba_random_forest(self.model_[-1], self.model_[:-1].transform(A))[:, 1]
 
     @property
     def feature_importances_(self) -> np.ndarray:
@@ -527,7 +592,7 @@ class SVMDetector(_SupervisedDetector):
 
     def _pipeline(self) -> Pipeline:
         svc = SVC(C=self.C, kernel=self.kernel, gamma=self.gamma, class_weight=self.class_weight)
-        return Pipeline([("impute", _imputer()), ("scale", StandardScaler()), ("model", svc)])
+        return Pipeline([*self._head(), ("impute", _imputer()), ("scale", StandardScaler()), ("model", svc)])
 
     def _score(self, A):
         return self.model_.decision_function(A)
@@ -549,12 +614,18 @@ class _NoveltyDetector(Detector):
     _min_rows = 2
 
     def _fit(self, A, y, groups) -> None:
-        if self.calibration not in ("cross_fit", "in_sample"):
-            raise ValueError(f"calibration must be 'cross_fit' or 'in_sample', got {self.calibration!r}")
+        if self.calibration not in ("cross_fit", "cross_fit_folds", "in_sample"):
+            raise ValueError(
+                f"calibration must be 'cross_fit', 'cross_fit_folds' or 'in_sample', got {self.calibration!r}"
+            )
         if not 0.0 < float(self.false_alarm_rate) < 1.0:
             raise ValueError(f"false_alarm_rate must be in (0, 1), got {self.false_alarm_rate!r}")
         if int(self.calibration_folds) < 2:
             raise ValueError(f"calibration_folds must be >= 2, got {self.calibration_folds!r}")
+        if self.scaling not in ("standard", "rank"):
+            raise ValueError(f"scaling must be 'standard' or 'rank', got {self.scaling!r}")
+        if self.n_components is not None:
+            _reducer(self.n_components, A.shape[0], A.shape[1])  # validates
         healthy = np.ones(A.shape[0], dtype=bool) if y is None else (y == 0)
         H = A[healthy]
         gh = None if groups is None else groups[healthy]
@@ -562,9 +633,10 @@ class _NoveltyDetector(Detector):
             raise ValueError(
                 f"{type(self).__name__} needs >= {self._min_rows} healthy (class 0) training rows, got {H.shape[0]}"
             )
+        check_calibration_rows(H.shape[0], self.false_alarm_rate)  # before any model is fitted
         self.reference_ = np.nanmedian(np.where(np.isnan(H).all(axis=0), 0.0, H), axis=0)
-        splits = self._calibration_splits(H, gh) if self.calibration == "cross_fit" else []
-        self.calibration_used_ = "cross_fit" if splits else "in_sample"
+        splits = self._calibration_splits(H, gh) if self.calibration != "in_sample" else []
+        self.calibration_used_ = self.calibration if splits else "in_sample"
         self.model_, calibration = self._fit_and_calibrate(H, splits)
         self.calibration_scores_ = calibration
         self.threshold_ = conformal_threshold(calibration, self.false_alarm_rate)
@@ -585,27 +657,61 @@ class _NoveltyDetector(Detector):
         return splits if all(len(tr) >= self._min_rows for tr, _ in splits) else []
 
     def _fit_and_calibrate(self, H, splits):
-        """(model on all healthy rows, calibration scores): out-of-fold scores from models
-        fitted on the other folds, or in-sample scores when ``splits`` is empty."""
-        model = self._fit_model(H)
+        """(model, calibration scores). Cross-fit (``splits`` given): one model per fold,
+        fitted on the other folds' healthy rows; a healthy training row's calibration score
+        is the score of the fold model that did not see it. The detector then scores with
+        one model refitted on every healthy row (``"cross_fit"``) or with the fold models
+        themselves (``"cross_fit_folds"``: their scores combined by ``_fold_aggregate``, the
+        median for the Mahalanobis distance, the mean for the others) -- so that calibration and scoring use the same models, fitted on as many
+        rows: a refitted model can score fresh data on another scale than the fold models
+        scored the held-out rows (docs/conditions.md). In-sample (``splits`` empty): one
+        model on all rows, its own scores of them."""
         if not splits:
+            model = self._fit_model(H)
             return model, self._in_sample(model, H)
         out = np.empty(H.shape[0])
-        for train, test in splits:
-            out[test] = self._raw(self._fit_model(H[train]), H[test])
-        return model, out
+        models = []
+        for i, (train, test) in enumerate(splits):
+            model = self._fit_fold(H[train], i, len(splits))
+            out[test] = self._raw(model, H[test])
+            models.append(model)
+        if self.calibration == "cross_fit":
+            return self._fit_model(H), out
+        return models, out
+
+    def _fit_fold(self, H, fold: int, n_folds: int):
+        """The model of one cross-fit fold (H: its healthy training rows)."""
+        return self._fit_model(H)
+
+    #: how the fold models' scores of a row combine under ``calibration="cross_fit_folds"``
+    _fold_aggregate = "median"
+
+    def _fold_scores(self, A) -> np.ndarray:
+        """(K, n): every model's raw score of the rows of A."""
+        return np.array([self._raw(model, A) for model in self._models()])
 
     def _in_sample(self, model, H) -> np.ndarray:
         return self._raw(model, H)
 
+    #: whether the model needs standardised inputs (False: the isolation forest, scale-free)
+    _needs_scale = True
+
+    def _prep_steps(self, H) -> list:
+        """The preprocessing every model of this detector fits on its healthy rows H:
+        [condition baseline ->] SimpleImputer(median) -> scaling (StandardScaler, or :class:`HealthyNormalScores`
+        for ``scaling="rank"``) -> PCA(n_components) when n_components is set."""
+        steps: list = [*self._head(), ("impute", _imputer())]
+        if self.scaling == "rank":
+            steps.append(("scale", HealthyNormalScores()))
+        elif self._needs_scale or self.n_components is not None:
+            steps.append(("scale", StandardScaler()))
+        if self.n_components is not None:
+            steps.append(("reduce", _reducer(self.n_components, H.shape[0], H.shape[1])))
+        return steps
+
     def _score(self, A):
-        return self._raw(self.model_, A)
-
-    def _prep(self):
-        return self.model_.steps[0][1]
-
-    def _used_mask(self) -> np.ndarray:
-        return _kept_mask(self._prep())
+        S = self._fold_scores(A)
+        return np.mean(S, axis=0) if self._fold_aggregate == "mean" else np.median(S, axis=0)
 
     def _contributions(self, A):
         return self._occlusion(A, self.reference_)
@@ -615,13 +721,16 @@ class IsolationForestDetector(_NoveltyDetector):
     """Isolation forest on healthy rows: score = -IsolationForest.score_samples, i.e. the
     anomaly score 2^(-E h(x) / c(psi)) in (0, 1] (Liu et al. 2008; h the path length).
 
-    Pipeline SimpleImputer(median) -> IsolationForest (scale-free, no scaler).
-    ``calibration="cross_fit"`` (default) costs no extra trees: K fold forests of
+    Pipeline SimpleImputer(median) -> IsolationForest (scale-free: no scaler unless
+    ``scaling="rank"`` or ``n_components`` asks for one).
+    ``calibration="cross_fit_folds"`` (default) costs no extra trees: K fold forests of
     ceil(n_estimators / K) trees are fitted, each on the other folds' healthy rows; a
     training row's calibration score comes from the forest that did not see it, and
     ``score_samples`` is the mean over the K forests (averaging makes fresh scores a
     little less spread than the calibration scores, so the false-alarm rate errs low).
-    ``"in_sample"``: one forest, its own training scores (optimistic when p is large).
+    ``"cross_fit"``: the fold forests calibrate, one forest of n_estimators trees on every
+    healthy row scores. ``"in_sample"``: one forest, its own training scores (optimistic
+    when p is large).
     explain: occlusion against the healthy training median.
 
     Limitation: a value beyond the healthy training range lands in the same leaf as the
@@ -644,8 +753,10 @@ class IsolationForestDetector(_NoveltyDetector):
         max_features: float = 1.0,
         random_state=0,
         false_alarm_rate: float = 0.05,
-        calibration: str = "cross_fit",
+        calibration: str = "cross_fit_folds",
         calibration_folds: int = 3,
+        scaling: str = "standard",
+        n_components=None,
     ):
         self.n_estimators = n_estimators
         self.max_samples = max_samples
@@ -654,6 +765,8 @@ class IsolationForestDetector(_NoveltyDetector):
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
         self.calibration_folds = calibration_folds
+        self.scaling = scaling
+        self.n_components = n_components
 
     def _fit_model(self, H, n_estimators: int | None = None, seed_offset: int = 0) -> Pipeline:
         seed = (
@@ -665,38 +778,23 @@ class IsolationForestDetector(_NoveltyDetector):
             max_features=self.max_features,
             random_state=seed,
         )
-        model = Pipeline([("impute", _imputer()), ("model", forest)])
+        model = Pipeline([*self._prep_steps(H), ("model", forest)])
         # model.fit(H), with the forest grown by fit_isolation_forest (the same trees, faster)
-        fit_isolation_forest(forest, model[0].fit_transform(H))
+        fit_isolation_forest(forest, model[:-1].fit_transform(H))
         return model
 
-    def _fit_and_calibrate(self, H, splits):
-        if not splits:
-            return super()._fit_and_calibrate(H, splits)
-        trees = max(1, math.ceil(int(self.n_estimators) / len(splits)))
-        out = np.empty(H.shape[0])
-        models = []
-        for i, (train, test) in enumerate(splits):
-            model = self._fit_model(H[train], trees, seed_offset=i)
-            out[test] = self._raw(model, H[test])
-            models.append(model)
-        return models, out
+    _fold_aggregate = "mean"  # the K fold forests are one forest of n_estimators trees
 
-    def _prep(self):
-        model = self.model_[0] if isinstance(self.model_, list) else self.model_
-        return model.steps[0][1]
+    def _fit_fold(self, H, fold: int, n_folds: int):
+        # the K fold forests share the n_estimators trees: cross-fitting costs no extra trees
+        return self._fit_model(H, max(1, math.ceil(int(self.n_estimators) / n_folds)), seed_offset=fold)
 
-    def _used_mask(self) -> np.ndarray:
-        if isinstance(self.model_, list):  # a column dropped by every fold imputer is unused
-            return np.any([_kept_mask(m.steps[0][1]) for m in self.model_], axis=0)
-        return _kept_mask(self.model_.steps[0][1])
+    _needs_scale = False
 
     @staticmethod
     def _raw(model, A):
         # -model.score_samples(A), by score_isolation_forest (the same values, faster)
-        if isinstance(model, list):
-            return np.mean([-score_isolation_forest(m[-1], m[0].transform(A)) for m in model], axis=0)
-        return -score_isolation_forest(model[-1], model[0].transform(A))
+        return -score_isolation_forest(model[-1], model[:-1].transform(A))
 
 
 class OneClassSVMDetector(_NoveltyDetector):
@@ -705,7 +803,8 @@ class OneClassSVMDetector(_NoveltyDetector):
     that models fitted on different numbers of rows, as in cross-fitting, share a scale).
 
     Pipeline SimpleImputer(median) -> StandardScaler -> OneClassSVM(nu, kernel, gamma).
-    Threshold cross-fitted by default; explain: occlusion.
+    Threshold cross-fitted, the fold models' mean score scoring (``"cross_fit_folds"``, the
+    default; module docstring); explain: occlusion.
     """
 
     def __init__(
@@ -714,8 +813,10 @@ class OneClassSVMDetector(_NoveltyDetector):
         kernel: str = "rbf",
         gamma="scale",
         false_alarm_rate: float = 0.05,
-        calibration: str = "cross_fit",
+        calibration: str = "cross_fit_folds",
         calibration_folds: int = 3,
+        scaling: str = "standard",
+        n_components=None,
     ):
         self.nu = nu
         self.kernel = kernel
@@ -723,10 +824,14 @@ class OneClassSVMDetector(_NoveltyDetector):
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
         self.calibration_folds = calibration_folds
+        self.scaling = scaling
+        self.n_components = n_components
+
+    _fold_aggregate = "mean"  # measured: the median ranks worse on the paper grid, the mean as the refit model
 
     def _fit_model(self, H) -> Pipeline:
         svm = OneClassSVM(nu=self.nu, kernel=self.kernel, gamma=self.gamma)
-        return Pipeline([("impute", _imputer()), ("scale", StandardScaler()), ("model", svm)]).fit(H)
+        return Pipeline([*self._prep_steps(H), ("model", svm)]).fit(H)
 
     @staticmethod
     def _raw(model, A):
@@ -743,27 +848,33 @@ class MahalanobisDetector(_NoveltyDetector):
     well-conditioned also when p > n, computed in the n-dimensional dual by the Woodbury
     identity), "empirical" (pseudo-inverse of the sample covariance) or "mcd" (MinCovDet;
     needs n > p). Threshold cross-fitted by default (in-sample distances are far too small
-    when p is comparable with n). explain: the exact additive decomposition
-    d^2 = sum_j v_j (S^-1 v)_j -- each feature's share of the distance, in standardised
-    (robust-z-like) units, which may be negative for correlated features.
+    when p is comparable with n), and the score is the median of the fold models' distances
+    (``"cross_fit_folds"``; module docstring). explain: the exact additive decomposition
+    d^2 = sum_j v_j (S^-1 v)_j of the median model's distance -- each feature's share, in
+    standardised (robust-z-like) units, which may be negative for correlated features
+    (with ``n_components``: the shares of the scaled features, d^2 = u . (P S^-1 v)).
     """
 
     def __init__(
         self,
         covariance: str = "ledoit_wolf",
         false_alarm_rate: float = 0.05,
-        calibration: str = "cross_fit",
+        calibration: str = "cross_fit_folds",
         calibration_folds: int = 3,
+        scaling: str = "standard",
+        n_components=None,
     ):
         self.covariance = covariance
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
         self.calibration_folds = calibration_folds
+        self.scaling = scaling
+        self.n_components = n_components
 
     def _fit_model(self, H) -> dict:
         if self.covariance not in ("ledoit_wolf", "empirical", "mcd"):
             raise ValueError(f"covariance must be 'ledoit_wolf', 'empirical' or 'mcd', got {self.covariance!r}")
-        prep = Pipeline([("impute", _imputer()), ("scale", StandardScaler())]).fit(H)
+        prep = Pipeline(self._prep_steps(H)).fit(H)
         Z = prep.transform(H)
         n, p = Z.shape
         model = {"prep": prep}
@@ -812,14 +923,33 @@ class MahalanobisDetector(_NoveltyDetector):
         V, W = cls._whitened(model, A)
         return np.einsum("ij,ij->i", V, W)
 
-    def _prep(self):
-        return self.model_["prep"].steps[0][1]
+    @staticmethod
+    def _imputer_of(model) -> SimpleImputer:
+        return model["prep"].named_steps["impute"]
 
     def _contributions(self, A):
-        V, W = self._whitened(self.model_, A)
-        C = np.zeros(A.shape)
-        C[:, self._used_mask()] = V * W
-        return C
+        models = self._models()
+        per_model = np.zeros((len(models), *A.shape))
+        for k, model in enumerate(models):
+            V, W = self._whitened(model, A)
+            prep = model["prep"]
+            if "reduce" in prep.named_steps:
+                # v = P' u (u the scaled row minus the PCA mean; the model mean is 0 on the PCA's own
+                # rows), so d^2 = v . W = u . (P W): the shares of the scaled features
+                pca = prep.named_steps["reduce"]
+                V, W = prep[:-1].transform(A) - pca.mean_, W @ pca.components_
+            kept = np.zeros(self.n_features_in_, dtype=bool)
+            kept[self._feature_positions()[_kept_mask(self._imputer_of(model))]] = True
+            per_model[k][:, kept] = V * W
+        if len(models) == 1:
+            return per_model[0]
+        # the score is the median of the fold models' distances: per row, the decomposition of
+        # the median model (the mean of the middle two when K is even), which sums to the score
+        order = np.argsort(per_model.sum(axis=2), axis=0, kind="stable")
+        K = len(models)
+        middle = order[[(K - 1) // 2, K // 2]]
+        rows = np.arange(A.shape[0])
+        return 0.5 * (per_model[middle[0], rows] + per_model[middle[1], rows])
 
 
 class LOFDetector(_NoveltyDetector):
@@ -827,7 +957,8 @@ class LOFDetector(_NoveltyDetector):
     (about 1 for inliers, larger for outliers) (n,).
 
     Pipeline SimpleImputer(median) -> StandardScaler -> LocalOutlierFactor(novelty=True,
-    n_neighbors = min(n_neighbors, n_healthy - 1)). Threshold cross-fitted by default;
+    n_neighbors = min(n_neighbors, n_healthy - 1)). Threshold cross-fitted by default, one
+    model refitted on every healthy row scoring (``"cross_fit"``);
     ``"in_sample"`` uses the training rows' leave-one-out LOF (``negative_outlier_factor_``),
     which identical twins (a row's copies are its nearest neighbours) make optimistic.
     explain: occlusion.
@@ -839,11 +970,15 @@ class LOFDetector(_NoveltyDetector):
         false_alarm_rate: float = 0.05,
         calibration: str = "cross_fit",
         calibration_folds: int = 3,
+        scaling: str = "standard",
+        n_components=None,
     ):
         self.n_neighbors = n_neighbors
         self.false_alarm_rate = false_alarm_rate
         self.calibration = calibration
         self.calibration_folds = calibration_folds
+        self.scaling = scaling
+        self.n_components = n_components
 
     _min_rows = 3
 
@@ -851,7 +986,7 @@ class LOFDetector(_NoveltyDetector):
         if int(self.n_neighbors) < 1:
             raise ValueError(f"n_neighbors must be >= 1, got {self.n_neighbors!r}")
         lof = LocalOutlierFactor(n_neighbors=min(int(self.n_neighbors), H.shape[0] - 1), novelty=True)
-        return Pipeline([("impute", _imputer()), ("scale", StandardScaler()), ("model", lof)]).fit(H)
+        return Pipeline([*self._prep_steps(H), ("model", lof)]).fit(H)
 
     @staticmethod
     def _raw(model, A):
@@ -1009,8 +1144,14 @@ DETECTORS: dict[str, type[Detector]] = {
 }
 
 
-def make_detector(name: str, **params) -> Detector:
-    """A new, unfitted detector by registry name (``DETECTORS``) with its parameters."""
+def make_detector(name: str, conditions: Sequence = (), degree: int = 1, extrapolation: str = "none", **params):
+    """A new, unfitted detector by registry name (``DETECTORS``) with its parameters.
+
+    conditions: condition columns of X (e.g. ``("label.load_percent",)``); when given, the
+    detector is wrapped in a :class:`detect.conditions.ConditionAwareDetector` (baseline
+    polynomial ``degree``, ``extrapolation`` "none" or "scale"), which scores the deviations
+    from the healthy baseline at each row's condition.
+    """
     if name not in DETECTORS:
         raise ValueError(f"unknown detector {name!r}; expected one of {sorted(DETECTORS)}")
     cls = DETECTORS[name]
@@ -1018,7 +1159,14 @@ def make_detector(name: str, **params) -> Detector:
     unknown = sorted(set(params) - valid)
     if unknown:
         raise ValueError(f"{name}: unknown parameter(s) {unknown}; valid: {sorted(valid)}")
-    return cls(**params)
+    detector = cls(**params)
+    if isinstance(conditions, str):
+        conditions = (conditions,)
+    if len(conditions):
+        return ConditionAwareDetector(
+            detector, conditions=tuple(conditions), degree=degree, extrapolation=extrapolation
+        )
+    return detector
 
 
 # --------------------------------------------------------------------------- aggregation

@@ -84,7 +84,9 @@ def test_conformal_threshold_is_the_conformal_order_statistic():
     assert conformal_threshold(s, 0.05) == 95.0
     assert conformal_threshold(s, 0.01) == 99.0
     assert conformal_threshold(np.arange(1.0, 20.0), 0.05) == 19.0  # k = 19 = n
-    assert conformal_threshold(np.arange(1.0, 5.0), 0.05) == 4.0  # capped at the maximum
+    # k = ceil(5 * 0.95) = 5 > n = 4: no order statistic guarantees 5 %, so it refuses
+    with pytest.raises(ValueError, match="need at least 19 healthy calibration windows; got 4"):
+        conformal_threshold(np.arange(1.0, 5.0), 0.05)
     assert conformal_threshold([np.nan, 1.0, 2.0], 0.5) == 2.0
     with pytest.raises(ValueError):
         conformal_threshold(s, 0.0)
@@ -125,7 +127,7 @@ def test_cross_fitted_novelty_thresholds_keep_the_false_alarm_rate(name):
         X, g = np.vstack([X] * 3), np.concatenate([g] * 3)
         fresh, _, _ = _clustered(rng, 25, 0, p=20, group_sd=0.0)
         d = _detector(name).fit(X, np.zeros(len(X), dtype=int), groups=g)
-        assert d.calibration_used_ == "cross_fit"
+        assert d.calibration_used_ == d.calibration  # "cross_fit" or "cross_fit_folds", the detector's default
         rates.append(d.predict(fresh).mean())
     # 15 x 100 fresh windows; binomial sd of the mean at 5 % is 0.0056 (plus the
     # training-set spread), so 0.05 + 0.025 is about 4 sd above the target
@@ -222,7 +224,9 @@ def test_estimator_contract_and_registry():
         make_detector("threshold").fit(np.zeros((10, 2)), np.zeros(10, dtype=int))
     with pytest.raises(ValueError, match="0/1"):
         make_detector("svm").fit(X, np.arange(10))
-    fitted = make_detector("mahalanobis").fit(X)
+    with pytest.raises(ValueError, match="5 % false alarms need at least 19 healthy calibration windows; got 10"):
+        make_detector("mahalanobis").fit(X)
+    fitted = make_detector("mahalanobis", false_alarm_rate=0.1).fit(X)  # 10 rows reach 1/11 < 10 %
     with pytest.raises(ValueError, match="features"):
         fitted.score_samples(np.zeros((2, 2)))
 

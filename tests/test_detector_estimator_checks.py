@@ -15,8 +15,18 @@ from threadpoolctl import threadpool_limits
 
 from gearcm.detect.detectors import DETECTORS, make_detector
 
-# small ensembles keep the checks fast; every other parameter is the default
-FAST = {"random_forest": {"n_estimators": 10}, "isolation_forest": {"n_estimators": 10}}
+# small ensembles keep the checks fast. The checks fit a few dozen rows, some with 10 healthy ones:
+# fewer than the 19 a 5 % conformal threshold needs, which the detectors refuse (CalibrationSizeError),
+# so the calibrated detectors get a 25 % target (3 rows). Every other parameter is the default.
+_SMALL = {"false_alarm_rate": 0.25}
+FAST = {
+    "random_forest": {"n_estimators": 10},
+    "isolation_forest": {"n_estimators": 10, **_SMALL},
+    "one_class_svm": _SMALL,
+    "mahalanobis": _SMALL,
+    "lof": _SMALL,
+    "threshold": _SMALL,
+}
 
 # A detector's labels mean 0 = healthy and 1 = cracked, so it refuses other label values
 # rather than guess which one is damage. These checks fit with other labels (scikit-learn

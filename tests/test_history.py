@@ -53,7 +53,7 @@ def metrics():
     """``EvaluationResult.metrics`` of a real small evaluation on synthetic features."""
     frame = synthetic_features(
         SyntheticParams(
-            windows=2,
+            windows=6,
             effect=1.5,
             noise_features=(("wavelet", 3), ("tsa", 3)),
             informative=("wavelet.3.kurtosis", "gcm.difference.fm4"),
