@@ -26,6 +26,22 @@ before "#"):
   three times and a cracked one twice (the cluster bootstrap keeps all its rows together).
   Training rows sharing a group with the test rows (only possible with
   ``grouping="inputs"``) are dropped.
+- ``leave_one_out:<label>`` (any label column, written without ``label.``): test on one
+  value of the label, train on the others; folds "test_<label>=<value>", in the label's
+  order (below).
+- ``forward:<label>``: train on the lower values of an ordered label, test on the higher
+  ones -- expanding folds, one per cut: with values v_1 < ... < v_m, fold j trains on the
+  rows with value <= v_j and tests on those above (j = 1 .. m-1); folds
+  "train_<label><=<v_j>". A row at the top value is tested m-1 times (as in
+  train_one_severity, pooled metrics pair rows within a fold). ``forward:<label><=<v>``:
+  the one fold of the cut v (train <= v, test > v).
+
+  Order of a label's values: as numbers when every value parses as one ("5" < "10";
+  "10" and "10.0" are one value, named by its shortest form, "10"), else as text
+  (``forward`` refuses a mix of numbers and text). Neither protocol divides a physical
+  recording: a group with rows at two values of the label is refused with its name (e.g.
+  ``scenario_severity_percent`` on the healthy twins, or any per-recording label with
+  ``grouping="inputs"``), and every fold passes :func:`check_no_leakage`.
 
 Scores pooled over folds: ``roc_auc`` compares cracked and healthy windows scored by the
 same fold model only (pairs within a fold); ``roc_auc_pooled`` and ``tpr_at_far_*`` use
@@ -49,6 +65,7 @@ with the twin physical group when that recording is absent (e.g. after deduplica
 from __future__ import annotations
 
 import math
+import re
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -58,6 +75,7 @@ import numpy as np
 import pandas as pd
 from sklearn.model_selection import StratifiedGroupKFold
 
+from .conditions import condition_values
 from .detectors import make_detector
 from .features import resolve_feature_set, select
 from .groups import check_no_leakage, cracked_labels, physical_groups, twin_groups
@@ -66,6 +84,8 @@ from .metrics import BootstrapParams, metric_table, roc_auc
 __all__ = [
     "METRIC_COLUMNS",
     "PROTOCOLS",
+    "LABEL_PROTOCOLS",
+    "check_protocol",
     "Fold",
     "fold_family",
     "protocol_folds",
@@ -78,11 +98,16 @@ __all__ = [
     "evaluate_by_frame",
     "evaluate_within",
     "usable_protocols",
+    "fold_extrapolation",
+    "outside_range_note",
     "per_scenario_table",
     "metric_by",
 ]
 
 PROTOCOLS = ("grouped_cv", "leave_one_wind_out", "leave_one_setting_out", "train_one_severity")
+#: the protocols over a label of the caller's choice, written "<kind>:<label>" (module docstring)
+LABEL_PROTOCOLS = ("leave_one_out", "forward")
+_LABEL_PROTOCOL_RE = re.compile(r"(?P<kind>[a-z_]+):(?P<label>[A-Za-z_][A-Za-z0-9_.]*)(?:<=(?P<cut>.+))?")
 #: the columns of :attr:`EvaluationResult.metrics`, in order
 METRIC_COLUMNS = (
     "detector",
@@ -136,8 +161,10 @@ def _severity_values(frame: pd.DataFrame, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def _leave_one_out(values: np.ndarray, groups: np.ndarray, prefix: str) -> list[Fold]:
-    levels = sorted(set(values))
+def _leave_one_out(values: np.ndarray, groups: np.ndarray, prefix: str, levels: Sequence[str] = ()) -> list[Fold]:
+    """One fold per value of ``values`` (in the order of ``levels``; default: sorted as text),
+    testing on the rows of that value."""
+    levels = list(levels) or sorted(set(values))
     if len(levels) < 2:
         raise ValueError(f"{prefix}: needs at least two distinct values, got {levels}")
     folds = []
@@ -146,6 +173,100 @@ def _leave_one_out(values: np.ndarray, groups: np.ndarray, prefix: str) -> list[
         train = np.flatnonzero(values != level)
         folds.append(Fold(train, test, f"{prefix}={level}"))
     return folds
+
+
+def check_protocol(name: str) -> tuple[str, str | None, str | None]:
+    """``name`` as (kind, label, cut): a name of :data:`PROTOCOLS` -> (name, None, None);
+    "leave_one_out:<label>", "forward:<label>" -> (kind, label, None); "forward:<label><=<v>"
+    -> ("forward", label, v). ValueError naming the accepted forms for anything else."""
+    if name in PROTOCOLS:
+        return name, None, None
+    match = _LABEL_PROTOCOL_RE.fullmatch(name.strip()) if isinstance(name, str) else None
+    if match is None or match["kind"] not in LABEL_PROTOCOLS or (match["cut"] and match["kind"] != "forward"):
+        raise ValueError(
+            f"unknown protocol {name!r}; expected one of {list(PROTOCOLS)}, 'leave_one_out:<label>', "
+            "'forward:<label>' or 'forward:<label><=<value>' (a label without 'label.', e.g. 'forward:load_percent')"
+        )
+    cut = match["cut"].strip() if match["cut"] else None
+    return match["kind"], match["label"].removeprefix("label."), cut
+
+
+def _number_text(value: float) -> str:
+    """The shortest text of a number that reads back as it: 10.0 -> "10", 0.1 -> "0.1"."""
+    return f"{value:.15g}" if float(f"{value:.15g}") == value else repr(value)
+
+
+def _ordered_levels(values: np.ndarray, protocol: str, label: str) -> tuple[np.ndarray, list[str], list]:
+    """The value of every row as its level name, the level names in order, and their sort
+    keys: numbers (named by :func:`_number_text`) when every value parses as a finite or
+    infinite number, else the texts themselves (sorted as text)."""
+    texts = sorted(set(values))
+    numbers = {}
+    for text in texts:
+        try:
+            number = float(text)
+        except ValueError:
+            continue
+        if not math.isnan(number):
+            numbers[text] = number
+    if len(numbers) == len(texts):
+        names = {text: _number_text(numbers[text]) for text in texts}
+        keys = sorted({numbers[t] for t in texts})
+        return np.array([names[v] for v in values], dtype=object), [_number_text(k) for k in keys], keys
+    if protocol.startswith("forward") and numbers:
+        shown = [t for t in texts if t in numbers][:3] + [t for t in texts if t not in numbers][:3]
+        raise ValueError(
+            f"protocol {protocol!r}: the values of {label} mix numbers and text ({', '.join(map(repr, shown))}); "
+            "a forward split needs an ordered label"
+        )
+    return values.astype(object), texts, texts
+
+
+def _one_value_per_group(levels: np.ndarray, groups: np.ndarray, protocol: str, label: str) -> None:
+    """ValueError naming a physical group with rows at two values of the label: a split by
+    the label would divide that recording."""
+    per_group = pd.Series(levels).groupby(pd.Series(groups, dtype=object), sort=True).unique()
+    mixed = per_group[per_group.map(len) > 1]
+    if len(mixed):
+        group, seen = mixed.index[0], sorted(map(str, mixed.iloc[0]))
+        raise ValueError(
+            f"protocol {protocol!r}: physical recording {group!r} has rows at {len(seen)} values of {label} "
+            f"({', '.join(seen[:4])}); a split by {label} would divide it "
+            f"({len(mixed)} such recording(s); the label must be constant within a physical recording)"
+        )
+
+
+def _label_protocol_folds(frame: pd.DataFrame, protocol: str, groups: np.ndarray) -> list[Fold]:
+    """The folds of "leave_one_out:<label>" and "forward:<label>[<=<v>]" (module docstring)."""
+    kind, label, cut = check_protocol(protocol)
+    assert label is not None
+    column = f"label.{label}"
+    if column not in frame.columns:
+        labels = sorted(str(c).removeprefix("label.") for c in frame.columns if str(c).startswith("label."))
+        raise ValueError(f"protocol {protocol!r}: the table has no label {label!r}; its labels are {labels}")
+    values, levels, keys = _ordered_levels(_labels_of(frame, column, protocol), protocol, label)
+    if len(levels) < 2:
+        raise ValueError(f"protocol {protocol!r}: needs at least two values of {label}, the table has only {levels}")
+    _one_value_per_group(values, groups, protocol, label)
+    if kind == "leave_one_out":
+        return _leave_one_out(values, groups, f"test_{label}", levels)
+    rank = pd.Index(levels).get_indexer(pd.Index(values))  # position of each row's value in the order
+    if cut is None:
+        cuts = [(j, levels[j]) for j in range(len(levels) - 1)]
+    else:
+        numeric = isinstance(keys[0], float)
+        try:
+            cut_key = float(cut) if numeric else cut
+        except ValueError:
+            raise ValueError(f"protocol {protocol!r}: the cut {cut!r} is not a number; {label} is numeric") from None
+        below = sum(k <= cut_key for k in keys)  # keys are sorted: the values at or below the cut
+        if below in (0, len(keys)):
+            side = "at or below" if below == 0 else "above"
+            raise ValueError(
+                f"protocol {protocol!r}: no rows {side} {cut} (the values of {label} run from {levels[0]} to {levels[-1]})"
+            )
+        cuts = [(below - 1, _number_text(float(cut_key)) if numeric else cut)]
+    return [Fold(np.flatnonzero(rank <= j), np.flatnonzero(rank > j), f"train_{label}<={name}") for j, name in cuts]
 
 
 def protocol_folds(
@@ -189,7 +310,7 @@ def protocol_folds(
     elif protocol == "train_one_severity":
         folds = _train_one_severity(frame, y, groups, int(n_healthy_splits), seed)
     else:
-        raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
+        folds = _label_protocol_folds(frame, protocol, groups)
     for fold in folds:
         check_no_leakage(groups[fold.train], groups[fold.test])
     return folds
@@ -233,27 +354,35 @@ def _train_one_severity(frame, y, groups, n_healthy_splits: int, seed: int) -> l
 
 @dataclass(frozen=True)
 class DetectorSpec:
-    """A detector by registry name with parameters, and the label it is reported under
-    (default: the name, with the parameters when there are any)."""
+    """A detector by registry name with parameters, the condition columns it normalises
+    for (:class:`detect.conditions.ConditionAwareDetector`; e.g. ``("label.load_percent",)``:
+    :func:`evaluate` then appends those columns, parsed as numbers, to each fold's X), and
+    the label it is reported under (default: the name, with the parameters when there are
+    any and ``@`` the conditions without their ``label.`` prefix)."""
 
     name: str
     params: tuple[tuple[str, object], ...] = ()
     label: str | None = None
+    conditions: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, name: str, label: str | None = None, **params) -> DetectorSpec:
-        return cls(name, tuple(sorted(params.items())), label)
+    def of(cls, name: str, label: str | None = None, conditions: Sequence[str] = (), **params) -> DetectorSpec:
+        return cls(name, tuple(sorted(params.items())), label, tuple(conditions))
 
     @property
     def key(self) -> str:
         if self.label:
             return self.label
-        if not self.params:
-            return self.name
-        return f"{self.name}(" + ",".join(f"{k}={v}" for k, v in self.params) + ")"
+        key = self.name
+        if self.params:
+            key += "(" + ",".join(f"{k}={v}" for k, v in self.params) + ")"
+        if self.conditions:
+            key += "@" + ",".join(c.removeprefix("label.") for c in self.conditions)
+        return key
 
     def build(self):
-        return make_detector(self.name, **dict(self.params))
+        params: dict[str, Any] = dict(self.params)
+        return make_detector(self.name, conditions=self.conditions, **params)
 
 
 @dataclass(frozen=True)
@@ -306,7 +435,7 @@ class EvaluationResult:
     scores: pooled out-of-fold rows (detector, feature_set, protocol, fold, row [position
     in the frame], index [frame index label], recording_id, group, y, score, decision
     [score - fold threshold], verdict, calibration [the novelty threshold's calibration
-    actually used: "cross_fit", or "in_sample" when the fold had too few healthy groups;
+    actually used: "cross_fit" or "cross_fit_folds", or "in_sample" when the fold had too few healthy groups;
     "" for supervised detectors], and the frame's label.* columns).
     per_scenario: :func:`per_scenario_table` of ``scores``.
     folds: one row per (protocol, fold) with train/test sizes and classes.
@@ -368,7 +497,8 @@ def _healthy_rows_suffice(detector) -> bool:
     severity)."""
     if detector.kind != "novelty":
         return False
-    random_state = detector.get_params().get("random_state", 0)
+    inner = getattr(detector, "detector", detector)  # a ConditionAwareDetector: its wrapped detector
+    random_state = inner.get_params().get("random_state", 0)
     return isinstance(random_state, (int, np.integer)) and not isinstance(random_state, bool)
 
 
@@ -545,11 +675,23 @@ def evaluate(
         columns = resolve_feature_set(frame, fs)
         if columns:
             matrices[fs] = pd.DataFrame(select(frame, columns), columns=columns)
+    # condition columns (label strings parsed as numbers) appended to X for the specs that use them
+    condition_frames = {
+        spec.conditions: pd.DataFrame(condition_values(frame, spec.conditions), columns=list(spec.conditions))
+        for spec in specs
+        if spec.conditions
+    }
+
+    def design(fs: str, spec: DetectorSpec) -> pd.DataFrame:
+        if not spec.conditions:
+            return matrices[fs]
+        return pd.concat([matrices[fs], condition_frames[spec.conditions]], axis=1)
+
     tasks = [(fs, spec) for fs in dict.fromkeys(feature_sets) for spec in specs]
     scenarios = _scenarios(frame)
     outputs = _run_tasks(
         [
-            (matrices[fs], yv, groups, fold_list, spec, fs, protocol, params, scenarios)
+            (design(fs, spec), yv, groups, fold_list, spec, fs, protocol, params, scenarios)
             for fs, spec in tasks
             if fs in matrices
             for protocol, fold_list in folds.items()
@@ -912,6 +1054,55 @@ def usable_protocols(
         else:
             usable.append(protocol)
     return usable, skipped
+
+
+def _range_text(low: float, high: float) -> str:
+    return f"{low:g}" if low == high else f"{low:g}-{high:g}"
+
+
+def outside_range_note(name: str, values, low: float, high: float) -> str:
+    """How ``values`` of the condition ``name`` leave the trained range [low, high]: "" when
+    none does, else e.g. "load_percent 40 above the trained 0-20" (the span of the values
+    above, "30-40", when they differ; "... below ..." likewise, both joined by "; ").
+
+    Examples
+    --------
+    >>> outside_range_note("load_percent", [30.0, 40.0, 10.0], 0.0, 20.0)
+    'load_percent 30-40 above the trained 0-20'
+    >>> outside_range_note("load_percent", [10.0], 0.0, 20.0)
+    ''
+    """
+    values = np.asarray(values, dtype=float)
+    parts = []
+    for side, outside in (("above", values[values > high]), ("below", values[values < low])):
+        if outside.size:
+            parts.append(
+                f"{name} {_range_text(outside.min(), outside.max())} {side} the trained {_range_text(low, high)}"
+            )
+    return "; ".join(parts)
+
+
+def fold_extrapolation(conditions: np.ndarray, names: Sequence[str], y, folds: Sequence[Fold]) -> list[tuple[int, str]]:
+    """Per fold, how many test rows lie outside the range of a condition over the fold's
+    *healthy* training rows (the range a condition-aware detector is trained on,
+    :attr:`detect.conditions.ConditionAwareDetector.condition_range_`), and the
+    :func:`outside_range_note` of each such condition joined by "; " ((0, "") for a fold
+    without healthy training rows). conditions: (n, q) numbers of the frame's rows;
+    names: the q condition names."""
+    values = np.asarray(conditions, dtype=float).reshape(len(y), -1)
+    y = np.asarray(y).astype(int)
+    out = []
+    for fold in folds:
+        healthy = fold.train[y[fold.train] == 0]
+        if not healthy.size or not fold.test.size:
+            out.append((0, ""))
+            continue
+        low, high = values[healthy].min(axis=0), values[healthy].max(axis=0)
+        test = values[fold.test]
+        n_outside = int(np.any((test < low) | (test > high), axis=1).sum())
+        notes = [outside_range_note(name, test[:, m], low[m], high[m]) for m, name in enumerate(names)]
+        out.append((n_outside, "; ".join(n for n in notes if n)))
+    return out
 
 
 def evaluate_within(

@@ -59,7 +59,7 @@ def tiny(tmp_path_factory):
     code, out, crash = run_cli("features", dataset, "--config", config, "--out", root / "feat", "--jobs", 1)
     assert code == 0 and crash is None, out
     table = root / "feat" / "features.parquet"
-    model = root / "model.joblib"
+    model = root / "model.skops"
     code, out, crash = run_cli("detect", "train", table, "--config", config, "--out", model)
     assert code == 0 and crash is None, out
     return {"root": root, "config": config, "dataset": dataset, "table": table, "model": model}
@@ -330,7 +330,7 @@ def test_invalid_config_values(tiny, tmp_path, body, field, says, command):
         "config show": ["config", "show", config],
         "simulate": ["simulate", config, "--out", tmp_path / "out"],
         "features": ["features", tiny["dataset"], "--config", config, "--out", tmp_path / "out"],
-        "detect train": ["detect", "train", tiny["table"], "--config", config, "--out", tmp_path / "out" / "m.joblib"],
+        "detect train": ["detect", "train", tiny["table"], "--config", config, "--out", tmp_path / "out" / "m.skops"],
     }[command]
     assert_error(*run_cli(*args), 2, config, field, says)
     assert not (tmp_path / "out").exists()
@@ -517,7 +517,7 @@ TABLE_KINDS = ["missing", "text", "truncated", "no-rows"]
 def _detect_command(command: str, tiny, table: Path, tmp_path: Path) -> list:
     """The `gearcm detect train|apply|evaluate` arguments that read ``table``."""
     return {
-        "train": ["detect", "train", table, "-c", tiny["config"], "-o", tmp_path / "m.joblib"],
+        "train": ["detect", "train", table, "-c", tiny["config"], "-o", tmp_path / "m.skops"],
         "apply": ["detect", "apply", tiny["model"], table],
         "evaluate": ["detect", "evaluate", table, "-c", tiny["config"], "-o", tmp_path / "report"],
     }[command]
@@ -528,7 +528,7 @@ def _detect_command(command: str, tiny, table: Path, tmp_path: Path) -> list:
 def test_bad_features_table(tiny, tmp_path, kind, command):
     path, reason = _table_cases(tiny, tmp_path)[kind]
     assert_error(*run_cli(*_detect_command(command, tiny, path, tmp_path)), 1, path, reason)
-    assert not (tmp_path / "m.joblib").exists() and not (tmp_path / "report").exists()
+    assert not (tmp_path / "m.skops").exists() and not (tmp_path / "report").exists()
 
 
 def _rewrite_table(src: Path, dst: Path, change) -> Path:
@@ -569,7 +569,7 @@ def test_bad_features_table_content(tiny, tmp_path, case, command):
     change, _, reason = TABLE_CONTENT_CASES[case]
     path = _rewrite_table(tiny["table"], tmp_path / "t.parquet", change)
     assert_error(*run_cli(*_detect_command(command, tiny, path, tmp_path)), 1, path, reason)
-    assert not (tmp_path / "m.joblib").exists()
+    assert not (tmp_path / "m.skops").exists()
 
 
 def test_detect_usage_errors(tiny, tmp_path):

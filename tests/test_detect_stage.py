@@ -56,10 +56,10 @@ def test_section_defaults_and_errors_name_file_and_field(tmp_path):
 
 @pytest.mark.parametrize("detector", ["logistic", "threshold", "mahalanobis"])
 def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detector, informative_columns):
-    model = tmp_path / "models" / "m.joblib"
+    model = tmp_path / "models" / "m.skops"
     summary = train_model(table, DetectSection(), model, detector=detector, feature_set="wavelet")
     assert model.is_file()
-    assert not [p for p in model.parent.iterdir() if p.name != "m.joblib"], "temporary files left behind"
+    assert not [p for p in model.parent.iterdir() if p.name != "m.skops"], "temporary files left behind"
     assert summary["features_config_hash"] == "a" * 64
     assert set(summary["versions"]) >= {"gearcm", "numpy", "scikit-learn", "pandas"}
     assert summary["columns"] == [c for c in pd.read_parquet(table).columns if c.startswith("wavelet.")]
@@ -80,7 +80,7 @@ def test_train_apply_round_trip_gives_the_right_verdicts(tmp_path, table, detect
 
 
 def test_threshold_detector_uses_the_configured_feature(tmp_path, table):
-    model = tmp_path / "t.joblib"
+    model = tmp_path / "t.skops"
     summary = train_model(
         table,
         DetectSection(threshold_feature="wavelet.3.damage_index"),
@@ -93,7 +93,7 @@ def test_threshold_detector_uses_the_configured_feature(tmp_path, table):
 
 
 def test_apply_refuses_a_changed_schema(tmp_path, table, synthetic_frame, write_table):
-    model = tmp_path / "m.joblib"
+    model = tmp_path / "m.skops"
     train_model(table, DetectSection(), model, detector="logistic", feature_set="wavelet")
     frame = synthetic_frame(seed=1)
     changed = frame.drop(columns=["wavelet.3.damage_index"]).assign(**{"wavelet.9.new_feature": 1.0})
@@ -110,7 +110,7 @@ def test_apply_refuses_a_changed_schema(tmp_path, table, synthetic_frame, write_
 
 
 def test_apply_refuses_a_changed_features_config_hash(tmp_path, table, synthetic_frame, write_table):
-    model = tmp_path / "m.joblib"
+    model = tmp_path / "m.skops"
     train_model(table, DetectSection(), model, detector="logistic", feature_set="wavelet")
     other = write_table(tmp_path / "other.parquet", synthetic_frame(seed=2), config_hash="b" * 64)
     with pytest.raises(DataError, match=r"features config hash bbbbbbbbbbbb differs from the model's aaaaaaaaaaaa"):
@@ -124,8 +124,8 @@ def test_supervised_training_without_cracked_rows_is_a_data_error(tmp_path, synt
     frame = synthetic_frame()
     healthy = write_table(tmp_path / "h.parquet", frame[frame["label.health"] == "healthy"])
     with pytest.raises(DataError, match="cannot fit logistic"):
-        train_model(healthy, DetectSection(), tmp_path / "m.joblib", detector="logistic")
-    assert not (tmp_path / "m.joblib").exists()
+        train_model(healthy, DetectSection(), tmp_path / "m.skops", detector="logistic")
+    assert not (tmp_path / "m.skops").exists()
 
 
 def test_evaluate_features_lists_protocols_the_table_cannot_support(tmp_path, synthetic_frame, write_table):
@@ -154,7 +154,7 @@ def run(*args):
 
 def test_cli_train_and_apply(tmp_path, table):
     config = write_config(tmp_path, "[detect]\nfalse_alarm_rate = 0.1\n")
-    model = tmp_path / "m.joblib"
+    model = tmp_path / "m.skops"
     result, out = run(
         "detect",
         "train",
@@ -179,9 +179,17 @@ def test_cli_train_and_apply(tmp_path, table):
     assert result.exit_code == 0 and "cracked" in out
 
 
-@pytest.mark.parametrize("content", [b"not a model at all", b"\x80\x04\x95garbage", None])
-def test_cli_corrupt_model_is_exit_1_without_traceback(tmp_path, table, content):
-    model = tmp_path / "m.joblib"
+@pytest.mark.parametrize(
+    ("content", "said"),
+    [
+        (b"not a model at all", "not a gearcm model file"),
+        (b"\x80\x04\x95garbage", "is a joblib model file from an earlier gearcm"),  # a pickle's first bytes
+        (b"PK\x03\x04garbage", "not a readable gearcm model file"),  # a zip's
+        (None, "not a readable gearcm model file"),
+    ],
+)
+def test_cli_corrupt_model_is_exit_1_without_traceback(tmp_path, table, content, said):
+    model = tmp_path / "m.skops"
     if content is None:  # a truncated real model
         train_model(table, DetectSection(), model, detector="logistic")
         data = model.read_bytes()
@@ -191,14 +199,14 @@ def test_cli_corrupt_model_is_exit_1_without_traceback(tmp_path, table, content)
     result, out = run("detect", "apply", model, table)
     assert result.exit_code == 1, out
     assert "Traceback" not in out
-    assert f"{model}: not a" in out
+    assert f"{model}: {said}" in " ".join(out.split())
 
 
 def test_cli_missing_model_and_bad_config(tmp_path, table):
-    result, out = run("detect", "apply", tmp_path / "nope.joblib", table)
+    result, out = run("detect", "apply", tmp_path / "nope.skops", table)
     assert result.exit_code == 1 and "model file not found" in out
     config = write_config(tmp_path, "[detect]\nn_boot = 'many'\n")
-    result, out = run("detect", "train", table, "--config", config, "--out", tmp_path / "m.joblib")
+    result, out = run("detect", "train", table, "--config", config, "--out", tmp_path / "m.skops")
     assert result.exit_code == 2 and "detect.n_boot" in out and "Traceback" not in out
     result, out = run(
         "detect",
@@ -207,7 +215,7 @@ def test_cli_missing_model_and_bad_config(tmp_path, table):
         "--config",
         write_config(tmp_path, ""),
         "--out",
-        tmp_path / "m.joblib",
+        tmp_path / "m.skops",
         "--detector",
         "bogus",
     )
@@ -215,7 +223,7 @@ def test_cli_missing_model_and_bad_config(tmp_path, table):
 
 
 def test_cli_refusal_is_exit_1(tmp_path, table, synthetic_frame, write_table):
-    model = tmp_path / "m.joblib"
+    model = tmp_path / "m.skops"
     train_model(table, DetectSection(), model, detector="logistic")
     other = write_table(tmp_path / "o.parquet", synthetic_frame(), config_hash="c" * 64)
     result, out = run("detect", "apply", model, other)

@@ -7,14 +7,16 @@ hash the same.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal, get_type_hints
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from gearcm.features.methods import FeatureParams
+from gearcm.features.order_tracking import OrderTrackingParams
 from gearcm.features.windows import WindowSpec
 from gearcm.pipelines.errors import ConfigError
 from gearcm.pipelines.formats.recordings import OPTION_FLAGS, import_option_problems
@@ -609,10 +611,76 @@ class MrDMDSection(_Section):
     nyquist_factor: float | None = Field(4.0, ge=1)
 
 
+class _LibraryParamsSection(_Section):
+    """A section whose fields are those of a frozen dataclass of the library (same names,
+    types and defaults), checked by its ``__post_init__``: one definition, no copy to drift."""
+
+    params_type: ClassVar[type]
+
+    @model_validator(mode="after")
+    def _checked_by_the_library(self):
+        try:
+            self.params()
+        except ValueError as error:  # the library's messages start with the field's name
+            name = str(error).split(" ", 1)[0]
+            if name not in type(self).model_fields:
+                raise
+            _raise_field_problems(self, [(name, str(error))])
+        return self
+
+    def params(self):
+        """The section as the library's dataclass."""
+        return self.params_type(**self.model_dump())
+
+
+def _library_section(name: str, params_type: type, doc: str) -> type[_LibraryParamsSection]:
+    hints = get_type_hints(params_type)
+    fields = {f.name: (hints[f.name], f.default) for f in dataclasses.fields(params_type)}
+    section = create_model(name, __base__=_LibraryParamsSection, __module__=__name__, __doc__=doc, **fields)
+    section.params_type = params_type
+    return section
+
+
+OrderTrackingSection = _library_section(
+    "OrderTrackingSection",
+    OrderTrackingParams,
+    """``[features.tsa.order_tracking]``: the settings of tacholess order tracking, the fields
+    of :class:`gearcm.features.order_tracking.OrderTrackingParams` (docs/order-tracking.md).""",
+)
+
+
 class TSASection(_Section):
+    """``[features.tsa]``: the TSA's angle grid and order filters, and where the shaft angle
+    of each recording comes from (docs/features.md, "The shaft angle")."""
+
     points_per_revolution: int | None = Field(None, ge=4)
     shaft_harmonics: int = Field(2, ge=0)
     sidebands: int = Field(1, ge=0)
+    angle_source: Literal["auto", "tacho", "shaft_angle", "tracked", "nominal"] = Field(
+        "auto",
+        description="auto: the recorded shaft_angle, else the tacho channel, else tracked from a mesh harmonic "
+        "(nominal speed when no ridge is clear); or force one",
+        json_schema_extra=ADDED_LATER,
+    )
+    tacho_pulses_per_revolution: int = Field(
+        1,
+        ge=1,
+        description="pulses per revolution of a tacho channel whose recording does not say (gearcm.import metadata, "
+        "or a simulation's simulate.sensor)",
+        json_schema_extra=ADDED_LATER,
+    )
+    tracking_channel: str | None = Field(
+        None,
+        description="the channel order tracking reads; none: the first of features.channels",
+        json_schema_extra=ADDED_LATER,
+    )
+    order_tracking: OrderTrackingSection = Field(  # type: ignore[valid-type]
+        default_factory=OrderTrackingSection, json_schema_extra=ADDED_LATER
+    )
+
+    def tracking_params(self):
+        """``[features.tsa.order_tracking]`` as :class:`gearcm.features.order_tracking.OrderTrackingParams`."""
+        return self.order_tracking.params()
 
 
 class EMDSection(_Section):
@@ -622,8 +690,24 @@ class EMDSection(_Section):
 FeatureMethod = Literal["mrdmd", "wavelet", "fourier", "tsa", "emd"]
 
 
+#: The channel analysed by default (and ``features.signal``'s default).
+DEFAULT_SIGNAL = "acceleration"
+
+
 class FeaturesSection(_Section):
-    signal: str = "acceleration"
+    """``[features]``: the channels analysed and every method's settings (docs/features.md).
+
+    ``channels`` (or the older ``signal``, the one-channel case) names the channels of each
+    recording whose features are computed; left out, the ``acceleration`` channel, or the
+    recording's only vibration channel. With several, each feature column is prefixed by its
+    channel (``sensor_1.wavelet.3.energy``)."""
+
+    signal: str = DEFAULT_SIGNAL
+    channels: list[str] | None = Field(
+        None,
+        description="channels analysed, each with every method; none: 'acceleration', or the only vibration channel",
+        json_schema_extra=ADDED_LATER,
+    )
     methods: list[FeatureMethod] = ["mrdmd", "wavelet", "fourier", "tsa", "emd"]
     singular_values: int = Field(3, ge=0)
     save_components: bool = False
@@ -633,11 +717,40 @@ class FeaturesSection(_Section):
     tsa: TSASection = TSASection()
     emd: EMDSection = EMDSection()
 
+    @field_validator("channels")
+    @classmethod
+    def _channel_names(cls, value: list[str] | None) -> list[str] | None:
+        from gearcm.detect.features import channel_name_problem
+
+        if value is None:
+            return value
+        if not value:
+            raise ValueError("give at least one channel, or leave channels out for the default")
+        for name in value:
+            if (problem := channel_name_problem(name)) is not None:
+                raise ValueError(problem)
+        if len(set(value)) != len(value):
+            raise ValueError(f"a channel is listed twice: {value}")
+        return value
+
     @model_validator(mode="after")
     def _some_method(self) -> FeaturesSection:
         if not self.methods:
             raise ValueError("methods: give at least one feature method")
+        if self.channels is not None and self.signal != DEFAULT_SIGNAL:
+            _raise_field_problems(
+                self, [("channels", "give either channels or the older signal (one channel), not both")]
+            )
         return self
+
+    def configured_channels(self) -> list[str] | None:
+        """The channels the config names (``channels``, or ``[signal]`` for another signal
+        than the default); None for the default, each recording's: ``acceleration``, or its
+        only vibration channel. By value, not by what the file spelt out, so that a resolved
+        config (which spells every default) means the same run."""
+        if self.channels is not None:
+            return list(self.channels)
+        return [self.signal] if self.signal != DEFAULT_SIGNAL else None
 
     def params(self):
         """The section as the frozen :class:`gearcm.features.FeatureParams` of the library."""
@@ -699,6 +812,24 @@ class DetectSection(_Section):
         json_schema_extra=ADDED_LATER,
     )
     threshold_feature: str | None = "wavelet.3.damage_index"
+    condition: list[str] = Field(
+        [],
+        description="numeric label names (without 'label.'), e.g. ['load_percent']: every detector learns from the "
+        "healthy training windows how each feature moves with them and scores the deviation from that baseline "
+        "(docs/conditions.md); `gearcm detect train/evaluate --condition` overrides it; empty: no baseline",
+        json_schema_extra=ADDED_LATER,
+    )
+
+    @field_validator("condition")
+    @classmethod
+    def _condition_labels(cls, value: list[str]) -> list[str]:
+        names = [v.strip().removeprefix("label.") for v in value]
+        bad = [v for v in names if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v)]
+        if bad:
+            raise ValueError(f"{bad[0]!r} is not a label name (letters, digits and '_', e.g. 'load_percent')")
+        if len(set(names)) != len(names):
+            raise ValueError("a condition is listed twice")
+        return names
 
     @field_validator("detectors")
     @classmethod
@@ -717,32 +848,23 @@ class DetectSection(_Section):
     @field_validator("feature_sets")
     @classmethod
     def _known_sets(cls, value: list[str]) -> list[str]:
-        from gearcm.detect.features import METHOD_PREFIXES
+        from gearcm.detect.features import feature_set_parts
 
         if not value:
             raise ValueError("give at least one feature set")
         for item in value:
-            for part in item.split("+"):
-                name, _, narrowed = part.partition(":")
-                if name.strip() not in (*METHOD_PREFIXES, "all"):
-                    raise ValueError(
-                        f"unknown feature set {name.strip()!r}; expected {sorted(METHOD_PREFIXES) + ['all']}, a '+' "
-                        "union, or 'set:feature,...' (e.g. 'mrdmd:sideband_amplitude')"
-                    )
-                if ":" in part and not narrowed.strip(" ,"):
-                    raise ValueError(f"feature set {part!r}: name at least one feature after ':'")
+            feature_set_parts(item)  # ValueError: names the part at fault (channels are checked against the table)
         return value
 
     @field_validator("protocols")
     @classmethod
     def _known_protocols(cls, value: list[str]) -> list[str]:
-        from gearcm.detect.evaluation import PROTOCOLS
+        from gearcm.detect.evaluation import check_protocol
 
         if not value:
             raise ValueError("give at least one protocol")
-        unknown = [v for v in value if v not in PROTOCOLS]
-        if unknown:
-            raise ValueError(f"unknown protocol(s) {unknown}; expected some of {list(PROTOCOLS)}")
+        for item in value:
+            check_protocol(item)  # ValueError: names it and the accepted forms (labels are checked against the table)
         return value
 
 
@@ -754,16 +876,19 @@ class RecordingsSection(_Section):
 
     index: str = Field(min_length=1)
     file_format: Literal["csv", "wav", "mat", "mcap"] | None = None
-    column: str | None = None
+    column: str | list[str] | None = Field(None, description="a list: one channel per column")
     time_column: str | None = None
     sample_rate: float | None = Field(None, gt=0, description="Hz")
-    channel: int | None = Field(None, ge=0)
+    channel: int | list[int] | None = Field(None, description="a list: one channel each (indices checked >= 0)")
     variable: str | None = None
     topic: str | None = None
     axis: Literal["x", "y", "z"] | None = None
     element: int | None = Field(None, ge=0)
     units: str = "m/s^2"
     scale: float = 1.0
+    tacho_column: str | None = Field(None, json_schema_extra=ADDED_LATER)
+    tacho_channel: int | None = Field(None, ge=0, json_schema_extra=ADDED_LATER)
+    pulses_per_revolution: int = Field(1, ge=1, json_schema_extra=ADDED_LATER)
 
     @model_validator(mode="after")
     def _import_options_valid(self):

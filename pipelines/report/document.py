@@ -51,6 +51,8 @@ report.json schema ("gearcm-report/1"); every NaN / infinity is written as null:
                    n_severities, metric, threshold} ... ]
       },
       "failures": [ {detector, feature_set, protocol, fold, reason} ... ],
+      "extrapolation": [ {protocol, fold, n_test, n_test_outside, outside_training} ... ],  # folds
+                   # testing outside the healthy training range of a condition ([detect] condition)
       "figures": [ {name, file, caption} ... ],   # file relative to out_dir
       "figure_errors": [ {name, reason} ... ]     # figures that could not be drawn
     }
@@ -85,7 +87,14 @@ from gearcm.pipelines.report.figures import (
     fig_spectrum,
     healthy_cracked_pair,
 )
-from gearcm.pipelines.report.summary import METRIC_KEYS, SCHEMA, records, summarise, verdict_paragraph
+from gearcm.pipelines.report.summary import (
+    METRIC_KEYS,
+    SCHEMA,
+    extrapolated_folds,
+    records,
+    summarise,
+    verdict_paragraph,
+)
 from gearcm.pipelines.report.tables import (
     Detectability,
     detectability,
@@ -102,6 +111,12 @@ def _matrix_document(result) -> dict[str, Any]:
     protocol, table, chosen = scenario_matrix(result)
     return {"protocol": protocol, "detectors": chosen, "cell": "auc / detection_rate", "rows": records(table)}
 
+
+EXTRAPOLATION_CAPTION = (
+    "Folds whose test windows lie outside the range of an operating condition over the fold's healthy training "
+    "windows: the condition-aware detectors extrapolate their healthy baseline there (n_test_outside of n_test "
+    "test windows)."
+)
 
 #: the rule of report.json's minimum_detectable_severity
 MDS_RULE = (
@@ -185,6 +200,7 @@ def build_report(
             "detectability": {},
             "minimum_detectable_severity": {},
             "failures": records(result.failures),
+            "extrapolation": records(extrapolated_folds(result)),
             "figures": figures or [],
             "figure_errors": figure_errors or [],
         }
@@ -347,6 +363,9 @@ def write_report(
     ]
     if failures is not None and len(failures):
         md += ["## Failures", "", markdown_table(failures)]
+    outside = extrapolated_folds(result)
+    if len(outside):
+        md += ["## Extrapolation", "", EXTRAPOLATION_CAPTION, "", markdown_table(outside)]
     md += ["## Provenance", "", "| key | value |", "|---|---|"]
     md += [f"| {k} | {str(v).replace('|', '/')[:200]} |" for k, v in prov_rows]
     atomic_write_text(out_dir / "report.md", "\n".join(md) + "\n")
@@ -381,6 +400,12 @@ def write_report(
     body.append(f"<h2>{html.escape(scen_title)}</h2>" + html_table(scenarios))
     if failures is not None and len(failures):
         body.append("<h2>Failures</h2>" + html_table(failures))
+    if len(outside):
+        body.append(
+            f'<section id="extrapolation"><h2>Extrapolation</h2><p>{html.escape(EXTRAPOLATION_CAPTION)}</p>'
+            + html_table(outside)
+            + "</section>"
+        )
     body.append(
         "<h2>Provenance</h2><table>"
         + "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v)[:300])}</td></tr>" for k, v in prov_rows)

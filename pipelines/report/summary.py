@@ -22,6 +22,7 @@ REPORT_KEYS = (
     "detectability",
     "minimum_detectable_severity",
     "failures",
+    "extrapolation",
     "figures",
     "figure_errors",
 )
@@ -36,9 +37,27 @@ CLASSICAL_SETS = ("fourier", "tsa")
 DECOMPOSITION_SETS = ("mrdmd", "wavelet")
 
 
+#: the columns of report.json's extrapolation rows (:func:`extrapolated_folds`)
+EXTRAPOLATION_KEYS = ("protocol", "fold", "n_test", "n_test_outside", "outside_training")
+
+
+def extrapolated_folds(result):
+    """The folds whose test windows lie outside the healthy training range of a condition:
+    rows of ``result.folds`` with n_test_outside > 0 (columns :data:`EXTRAPOLATION_KEYS`;
+    empty when the evaluation had no conditions)."""
+    import pandas as pd
+
+    folds = getattr(result, "folds", None)
+    if folds is None or "n_test_outside" not in folds.columns:
+        return pd.DataFrame(columns=list(EXTRAPOLATION_KEYS))
+    return folds.loc[folds["n_test_outside"] > 0, list(EXTRAPOLATION_KEYS)].reset_index(drop=True)
+
+
 def set_family(feature_set: str) -> str:
-    """The method a feature set is built from: "mrdmd:sideband_amplitude" -> "mrdmd"."""
-    return str(feature_set).split(":", 1)[0].strip()
+    """The method a feature set is built from: "mrdmd:sideband_amplitude" -> "mrdmd",
+    "sensor_1.wavelet" -> "wavelet" (one channel's set)."""
+    name = str(feature_set).split(":", 1)[0].strip()
+    return name if "+" in name else name.rpartition(".")[2]
 
 
 def _in_family(table, families) -> object:
@@ -236,6 +255,13 @@ def verdict_paragraph(result, summary: dict | None = None) -> str:
             caveats.append("protocol(s) " + ", ".join(skipped) + " could not run on this table")
         if n_failed:
             caveats.append(f"{n_failed} fold fit(s) failed and were left out (see failures)")
+    outside = extrapolated_folds(result)
+    if len(outside):
+        caveats.append(
+            f"{len(outside)} fold(s) test at operating conditions outside their healthy training range "
+            f"(e.g. {outside['protocol'].iloc[0]} {outside['fold'].iloc[0]}: {outside['outside_training'].iloc[0]}), "
+            "so their verdicts extrapolate the baseline (see Extrapolation)"
+        )
     if caveats:
         parts.append("Caveat: " + "; ".join(caveats) + ".")
     else:

@@ -2,32 +2,47 @@
 
 - :func:`load_detect_section` reads the ``[detect]`` table of a run config (TOML) into a
   :class:`DetectSection` (unknown fields are errors that name the file and the field);
-- :func:`train_model` fits one detector on every row of a features table and saves it,
-  atomically, as a model bundle (joblib) with the feature schema, the features config hash
-  of the table, the package versions and a training summary;
+- :func:`train_model` fits one detector on the rows of a features table (all of them, or
+  those a ``--where`` filter keeps: :func:`select_rows`) and saves it, atomically, as a model
+  bundle (a skops file, :func:`save_model`) with the feature schema, the features config
+  hash of the table, the package versions and a training summary;
 - :func:`apply_model` scores a features table with a saved model, one row per recording
-  (verdict, score, the features that drove it), refusing a table whose feature schema or
-  features config hash differ from the model's;
+  (verdict, score, the features that drove it, whether its operating condition lies outside
+  the trained range), refusing a table whose feature schema or features config hash differ
+  from the model's;
 - :func:`evaluate_features` runs :func:`detect.evaluation.evaluate` over the configured
   detectors x feature sets x protocols.
 
-The bundle (a dict, ``format`` = "gearcm-model/1"): detector (fitted), detector_name,
-detector_params, feature_set, columns (the detector's input columns, in order), schema
-(every feature column of the training table: list of [name, dtype]), features_config_hash,
+The bundle (a dict of plain Python values, ``format`` = "gearcm-model/2"): detector (fitted),
+detector_name, detector_params, feature_set, columns (the detector's feature columns, in
+order), conditions (label names the detector normalises for, :mod:`detect.conditions`;
+their columns follow the features in the detector's X), condition_ranges ({label: [min, max]}
+of the healthy training rows), where (the training rows' filter, or None), schema (every
+feature column of the training table: list of [name, dtype]), features_config_hash,
 provenance (the table's ``gearcm.*`` metadata), versions (gearcm, numpy, scikit-learn,
-pandas, python), training (rows, recordings, cracked/healthy windows, threshold, in-sample
-flagged fractions).
+pandas, python, skops), training (rows, recordings, cracked/healthy windows, threshold,
+in-sample flagged fractions, and how many rows and recordings the filter kept).
+
+Model files are skops files (a zip of a JSON schema and numpy arrays): loading one
+constructs only the types :func:`load_model` trusts -- the estimator classes of
+``gearcm.detect`` and the few library types they hold -- and refuses any other, naming it,
+without constructing anything. Pickle-based files (the joblib models of earlier gearcm
+versions) are refused unread: unpickling one can run any code.
 """
 
 from __future__ import annotations
 
+import importlib
 import platform
+import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gearcm import __version__
+from gearcm.detect.conditions import condition_values
 from gearcm.detect.detectors import DETECTORS, aggregate_by_recording, make_detector
 from gearcm.detect.evaluation import (
     DetectorSpec,
@@ -35,16 +50,37 @@ from gearcm.detect.evaluation import (
     EvaluationResult,
     evaluate,
     evaluate_within,
+    fold_extrapolation,
+    outside_range_note,
     usable_protocols,
 )
 from gearcm.detect.features import feature_columns, resolve_feature_set, select
 from gearcm.detect.groups import cracked_labels, physical_groups
+from gearcm.detect.selection import where_mask
 from gearcm.pipelines.common import atomic_output
 from gearcm.pipelines.config import DetectSection, load_config
 from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.formats.tables import read_table
 
-MODEL_FORMAT = "gearcm-model/1"
+MODEL_FORMAT = "gearcm-model/2"
+#: the command that replaces a model file gearcm no longer loads
+RETRAIN = "gearcm detect train FEATURES --config C --out MODEL.skops ..."
+#: library types that skops does not trust by default and our detectors hold: the dtype of
+#: their arrays, the fitted trees of the forests, and the neighbour search structures (and
+#: their Euclidean metric) of the local outlier factor
+LIBRARY_TYPES = frozenset(
+    {
+        "numpy.dtype",
+        "sklearn.tree._tree.Tree",
+        "sklearn.neighbors._kd_tree.KDTree",
+        "sklearn.neighbors._ball_tree.BallTree",
+        "sklearn.metrics._dist_metrics.EuclideanDistance64",
+        "sklearn.metrics._dist_metrics.EuclideanDistance32",
+    }
+)
+#: the packages whose classes a model file may name (resolved only when it names them)
+_MODEL_PACKAGE = "gearcm.detect"
+_DOTTED = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+")
 
 
 def load_detect_section(path: str | Path | None) -> DetectSection:
@@ -62,14 +98,30 @@ def _schema(frame) -> list[list[str]]:
 def _versions() -> dict[str, str]:
     import pandas
     import sklearn
+    import skops
 
     return {
         "gearcm": __version__,
         "numpy": np.__version__,
         "scikit-learn": sklearn.__version__,
         "pandas": pandas.__version__,
+        "skops": skops.__version__,
         "python": platform.python_version(),
     }
+
+
+def _plain(value):
+    """``value`` with only the types a model file stores as data (an estimator or any other
+    object as its repr)."""
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return repr(value)
 
 
 def detector_params(name: str, section: DetectSection, columns: list[str] | None = None) -> dict[str, Any]:
@@ -106,6 +158,158 @@ def _columns(frame, feature_set: str, path) -> list[str]:
     return columns
 
 
+def _n_recordings(frame) -> int | None:
+    return int(frame["recording_id"].nunique()) if "recording_id" in frame.columns else None
+
+
+def select_rows(frame, where: str | None, path) -> tuple[Any, dict[str, Any] | None]:
+    """The rows of ``frame`` that the ``--where`` filter keeps (:mod:`detect.selection`), and
+    what it kept: {where, n_windows, of_windows, n_recordings, of_recordings} (None without a
+    filter). ConfigError for a filter that does not parse or names a label the table lacks;
+    DataError when it keeps no row."""
+    if where is None:
+        return frame, None
+    try:
+        mask = where_mask(frame, where)
+    except ValueError as error:
+        raise ConfigError(f"--where: {error}", field="--where") from None
+    if not mask.any():
+        raise DataError(f"{path}: --where {where!r} keeps none of the {len(frame)} windows", path=path)
+    kept = frame.loc[mask]
+    return kept, {
+        "where": where,
+        "n_windows": int(mask.sum()),
+        "of_windows": int(len(frame)),
+        "n_recordings": _n_recordings(kept),
+        "of_recordings": _n_recordings(frame),
+    }
+
+
+def condition_columns(names, frame, path, source: str, *, of_model: bool = False) -> list[str]:
+    """The ``label.*`` columns of the condition labels ``names`` (written with or without
+    ``label.``). When the table lacks one: ConfigError naming ``source`` (the option or
+    field) and the table's labels -- or, ``of_model``, DataError (the table does not fit the
+    model file ``source``)."""
+    columns = [f"label.{str(n).removeprefix('label.')}" for n in names]
+    missing = [c.removeprefix("label.") for c in columns if c not in frame.columns]
+    if missing:
+        labels = sorted(str(c).removeprefix("label.") for c in frame.columns if str(c).startswith("label."))
+        message = f"{path} has no label {missing[0]!r}; its labels are: {', '.join(labels) or '(none)'}"
+        if of_model:
+            raise DataError(f"{message} (the model {source} was trained with it as a condition)", path=path)
+        raise ConfigError(f"{source}: {message}", field=source)
+    return list(dict.fromkeys(columns))
+
+
+def _condition_matrix(frame, conditions: list[str], path) -> np.ndarray:
+    """The condition columns as numbers (n, q); DataError naming the row of a value that is
+    not a number."""
+    try:
+        return condition_values(frame, conditions)
+    except ValueError as error:
+        raise DataError(f"{path}: {error}") from None
+
+
+def _design(frame, columns: list[str], conditions: list[str], path):
+    """The detector's X: the feature columns, then the condition columns as numbers; and the
+    conditions (n, q)."""
+    import pandas as pd
+
+    try:
+        X = pd.DataFrame(select(frame, columns), columns=columns)
+    except ValueError as error:
+        raise DataError(f"{path}: {error}") from None
+    C = _condition_matrix(frame, conditions, path)
+    for j, column in enumerate(conditions):
+        X[column] = C[:, j]
+    return X, C
+
+
+# --------------------------------------------------------------------------- model files
+
+
+def save_model(bundle: dict[str, Any], out_path: str | Path) -> None:
+    """Write ``bundle`` (plain Python values, numpy arrays and the fitted detector) to
+    ``out_path`` as a skops file, atomically."""
+    import skops.io
+
+    out_path = Path(out_path)
+    if out_path.parent and not out_path.parent.exists():
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(out_path) as fh:
+        skops.io.dump(bundle, fh, compression=zipfile.ZIP_DEFLATED)
+
+
+def trusted_model_type(name: str) -> bool:
+    """Whether a model file may construct the type ``name`` (a dotted "module.Class" as
+    skops.io.get_untrusted_types reports it): a class defined in ``gearcm.detect`` (the
+    detectors and their parts: our own code) or one of :data:`LIBRARY_TYPES`. Nothing else
+    -- in particular no function (builtins.eval, os.system, subprocess.*): skops calls some
+    of the types it constructs."""
+    if name in LIBRARY_TYPES:
+        return True
+    if not _DOTTED.fullmatch(name) or not name.startswith(_MODEL_PACKAGE + "."):
+        return False
+    module_name, _, attr = name.rpartition(".")
+    try:  # our own package: importing one of its modules runs no code from the file
+        obj = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError):
+        return False
+    return isinstance(obj, type) and obj.__module__ == module_name
+
+
+def _file_kind(path: Path) -> str:
+    """ "skops" (a zip), "pickle" (a pickle or a joblib file: a protocol 2-5 opcode, joblib's
+    "ZF" header, or a zlib (RFC 1950 header), gzip, bz2, xz or lz4 stream, joblib's
+    compressors) or "other", from the first bytes."""
+    with path.open("rb") as fh:
+        head = fh.read(8)
+    if head.startswith(b"PK\x03\x04"):
+        return "skops"
+    pickle_head = len(head) >= 2 and head[0] == 0x80 and 2 <= head[1] <= 5
+    zlib_head = len(head) >= 2 and head[0] & 0x0F == 8 and head[0] >> 4 <= 7 and (head[0] << 8 | head[1]) % 31 == 0
+    compressed = head.startswith((b"ZF", b"\x1f\x8b", b"BZh", b"\xfd7zXZ", b"\x04\x22\x4d\x18"))
+    return "pickle" if pickle_head or zlib_head or compressed else "other"
+
+
+def load_model(model_path: str | Path) -> dict[str, Any]:
+    """A model bundle written by :func:`train_model`; DataError when missing, unreadable,
+    foreign, a pickle, or naming a type :func:`trusted_model_type` refuses (nothing of such a
+    file is constructed)."""
+    import skops.io
+
+    path = Path(model_path)
+    if not path.is_file():
+        raise DataError(f"{path}: model file not found")
+    kind = _file_kind(path)
+    if kind == "pickle":
+        raise DataError(
+            f"{path}: is a joblib model file from an earlier gearcm; those are pickles and can run code, so gearcm "
+            f"no longer loads them; retrain with `{RETRAIN}`",
+            path=path,
+        )
+    if kind != "skops":
+        raise DataError(f"{path}: not a gearcm model file (a .skops file written by `gearcm detect train`)", path=path)
+    try:
+        untrusted = skops.io.get_untrusted_types(file=path)
+    except Exception as error:  # zipfile, json and skops raise many types for a corrupt file
+        raise DataError(f"{path}: not a readable gearcm model file ({type(error).__name__}: {error})") from None
+    refused = [t for t in untrusted if not trusted_model_type(t)]
+    if refused:
+        raise DataError(
+            f"{path}: refused: the model file names the type(s) {', '.join(refused)}, which are not gearcm "
+            "detectors or their parts; loading it could run code",
+            path=path,
+        )
+    try:
+        bundle = skops.io.load(path, trusted=untrusted)
+    except Exception as error:  # a corrupt member, an array that does not load, ...
+        raise DataError(f"{path}: not a readable gearcm model file ({type(error).__name__}: {error})") from None
+    if not isinstance(bundle, dict) or bundle.get("format") != MODEL_FORMAT or "detector" not in bundle:
+        raise DataError(f"{path}: not a gearcm model file (expected format {MODEL_FORMAT})")
+    return bundle
+
+
 # --------------------------------------------------------------------------- train / apply
 
 
@@ -115,75 +319,63 @@ def train_model(
     out_path: str | Path,
     detector: str = "logistic",
     feature_set: str = "wavelet",
+    *,
+    where: str | None = None,
+    conditions: list[str] | None = None,
 ) -> dict[str, Any]:
-    """Fit ``detector`` on every row of the features table and save the bundle to ``out_path``
-    atomically (module docstring). Returns the bundle's summary (everything but the
-    fitted detector)."""
-    import joblib
-
+    """Fit ``detector`` on the rows of the features table that ``where`` keeps (all rows
+    when None; :mod:`detect.selection`) and save the bundle to ``out_path`` atomically
+    (module docstring). ``conditions``: label names the detector normalises for
+    (:class:`detect.conditions.ConditionAwareDetector`); None takes ``section.condition``.
+    Returns the bundle's summary (everything but the fitted detector)."""
     if detector not in DETECTORS:
         raise ConfigError(f"--detector: unknown detector {detector!r}; expected one of {sorted(DETECTORS)}")
     frame, provenance = read_table(features_path)
+    source = "--condition" if conditions is not None else "detect.condition"
+    cond_columns = condition_columns(
+        section.condition if conditions is None else conditions, frame, features_path, source
+    )
     columns = _columns(frame, feature_set, features_path)
+    frame, kept = select_rows(frame, where, features_path)
     y, groups = _labels(frame, features_path)
     params = detector_params(detector, section, columns)
-    model = make_detector(detector, **params)
-    import pandas as pd
-
-    try:
-        X = pd.DataFrame(select(frame, columns), columns=columns)
-    except ValueError as error:
-        raise DataError(f"{features_path}: {error}") from None
+    model = make_detector(detector, conditions=tuple(cond_columns), **params)
+    X, _ = _design(frame, columns, cond_columns, features_path)
     try:
         model.fit(X, y, groups=groups)
     except ValueError as error:
         raise DataError(f"{features_path}: cannot fit {detector} on feature set {feature_set!r}: {error}") from None
     verdict = model.predict(X)
+    inner = model.detector_ if cond_columns else model
+    ranges = getattr(model, "condition_range_", {})
     summary = {
         "format": MODEL_FORMAT,
         "detector_name": detector,
-        "detector_params": {k: v for k, v in model.get_params().items()},
+        "detector_params": _plain(inner.get_params()),
         "feature_set": feature_set,
         "columns": columns,
+        "conditions": [c.removeprefix("label.") for c in cond_columns],
+        "condition_ranges": {c.removeprefix("label."): [float(lo), float(hi)] for c, (lo, hi) in ranges.items()},
+        "where": where,
         "schema": _schema(frame),
         "features_config_hash": provenance.get("gearcm.features_config_hash", ""),
-        "provenance": provenance,
+        "provenance": _plain(provenance),
         "versions": _versions(),
         "training": {
             "features_path": str(features_path),
             "n_windows": int(len(frame)),
-            "n_recordings": int(frame["recording_id"].nunique()) if "recording_id" in frame.columns else None,
+            "n_recordings": _n_recordings(frame),
+            "selected": kept,
             "n_cracked_windows": int(y.sum()),
             "n_healthy_windows": int((1 - y).sum()),
             "threshold": float(model.threshold_),
             "in_sample_detection_rate": float(verdict[y == 1].mean()) if y.any() else None,
             "in_sample_false_alarm_rate": float(verdict[y == 0].mean()) if (1 - y).any() else None,
-            "threshold_feature": getattr(model, "feature_", None),
+            "threshold_feature": getattr(inner, "feature_", None),
         },
     }
-    bundle = {**summary, "detector": model}
-    out_path = Path(out_path)
-    if out_path.parent and not out_path.parent.exists():
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output(out_path) as fh:
-        joblib.dump(bundle, fh)
+    save_model({**summary, "detector": model}, out_path)
     return summary
-
-
-def load_model(model_path: str | Path) -> dict[str, Any]:
-    """A model bundle written by :func:`train_model`; DataError when unreadable."""
-    import joblib
-
-    path = Path(model_path)
-    if not path.is_file():
-        raise DataError(f"{path}: model file not found")
-    try:
-        bundle = joblib.load(path)
-    except Exception as error:  # pickle/joblib raise many types for a corrupt file
-        raise DataError(f"{path}: not a readable gearcm model file ({type(error).__name__}: {error})") from None
-    if not isinstance(bundle, dict) or bundle.get("format") != MODEL_FORMAT or "detector" not in bundle:
-        raise DataError(f"{path}: not a gearcm model file (expected format {MODEL_FORMAT})")
-    return bundle
 
 
 def check_compatible(bundle: dict[str, Any], frame, provenance: dict[str, str], features_path, model_path) -> None:
@@ -226,15 +418,19 @@ def check_compatible(bundle: dict[str, Any], frame, provenance: dict[str, str], 
         )
 
 
-def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int = 3):
-    """Verdicts per recording of the features table from the saved model.
+def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int = 3, where: str | None = None):
+    """Verdicts per recording of the features table (the rows ``where`` keeps, all when
+    None) from the saved model.
 
     Returns a DataFrame, one row per recording_id (order of first appearance): n_windows,
     verdict ("cracked" / "healthy", the majority of window verdicts), flagged_fraction,
     score (mean window decision value, score - threshold: > 0 leans to "cracked"),
     max_score, drivers (the ``top_k`` features with the largest mean contribution over the
     recording's windows, "name (contribution)" joined by "; "), driver_features (list of
-    names), and label.health / label.scenario when the table has them.
+    names), outside_training ("" or how the recording's operating condition leaves the
+    range the model was trained on, e.g. "load_percent 40 above the trained 0-20"; always
+    "" for a model without conditions), and label.health / label.scenario when the table
+    has them.
     """
     import pandas as pd
 
@@ -243,23 +439,36 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
     check_compatible(bundle, frame, provenance, features_path, model_path)
     if "recording_id" not in frame.columns:
         raise DataError(f"{features_path}: the features table has no recording_id column")
+    conditions = condition_columns(bundle.get("conditions", []), frame, features_path, str(model_path), of_model=True)
+    frame, _ = select_rows(frame, where, features_path)
     model = bundle["detector"]
     columns = bundle["columns"]
-    X = pd.DataFrame(select(frame, columns), columns=columns)
+    X, C = _design(frame, columns, conditions, features_path)
     try:
         decision = model.decision_function(X)
         verdict = (decision > 0).astype(int)
         explained = model.explain(X, top_k=max(int(top_k), 1) * 3)
+        outside = model.outside_range(X) if conditions else np.zeros(len(frame), dtype=bool)
     except ValueError as error:
         raise DataError(f"{features_path}: cannot score with the model {model_path}: {error}") from None
     out = aggregate_by_recording(frame, decision, verdict)
-    explained["recording_id"] = frame["recording_id"].to_numpy()[explained["row"].to_numpy()]
+    recordings = frame["recording_id"].to_numpy()
+    explained["recording_id"] = recordings[explained["row"].to_numpy()]
     drivers = {}
     for rec, block in explained.groupby("recording_id", sort=False):
         n_rows = block["row"].nunique()
         mean = (block.groupby("feature")["contribution"].sum() / n_rows).sort_values(ascending=False)
         top = mean.head(int(top_k))
         drivers[rec] = [(name, float(value)) for name, value in top.items()]
+    ranges = bundle.get("condition_ranges", {})
+    notes = {}
+    for rec in np.unique(recordings[outside]):
+        rows = outside & (recordings == rec)
+        parts = [
+            outside_range_note(c.removeprefix("label."), C[rows, j], *ranges[c.removeprefix("label.")])
+            for j, c in enumerate(conditions)
+        ]
+        notes[rec] = "; ".join(n for n in parts if n)
     result = pd.DataFrame(
         {
             "recording_id": out["recording_id"],
@@ -272,6 +481,7 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
     )
     result["drivers"] = ["; ".join(f"{n} ({v:+.3g})" for n, v in drivers.get(r, [])) for r in result["recording_id"]]
     result["driver_features"] = [[n for n, _ in drivers.get(r, [])] for r in result["recording_id"]]
+    result["outside_training"] = [notes.get(r, "") for r in result["recording_id"]]
     for column in ("label.health", "label.scenario"):
         if column in out.columns:
             result[column] = out[column].to_numpy()
@@ -281,18 +491,33 @@ def apply_model(model_path: str | Path, features_path: str | Path, *, top_k: int
 # --------------------------------------------------------------------------- evaluate
 
 
-def evaluate_features(features_path: str | Path, section: DetectSection, *, frame=None, n_jobs: int | None = 1):
+def evaluate_features(
+    features_path: str | Path,
+    section: DetectSection,
+    *,
+    frame=None,
+    n_jobs: int | None = 1,
+    conditions: list[str] | None = None,
+):
     """:func:`detect.evaluation.evaluate` of the configured detectors x feature sets x
-    protocols on the features table, in ``n_jobs`` processes (None: one per core; the
+    protocols on the features table (or on ``frame``, e.g. the rows of a ``--where``
+    filter: :func:`select_rows`), in ``n_jobs`` processes (None: one per core; the
     results do not depend on it). A protocol the table cannot support (e.g. one wind
     only) is left out and listed in ``failures`` with the reason. The threshold detector
     uses ``section.threshold_feature`` on the feature sets that contain it and is evaluated
     on those only (on every set, choosing its feature on the training rows, when no set has
-    it)."""
+    it). ``conditions`` (label names; None: ``section.condition``): every detector learns
+    the healthy baseline over them (:mod:`detect.conditions`), and the folds table gets
+    ``n_test_outside`` and ``outside_training`` (:func:`detect.evaluation.fold_extrapolation`:
+    test rows outside the fold's healthy training range)."""
     import pandas as pd
 
     if frame is None:
         frame, _ = read_table(features_path)
+    source = "--condition" if conditions is not None else "detect.condition"
+    cond_columns = condition_columns(
+        section.condition if conditions is None else conditions, frame, features_path, source
+    )
     y, groups = _labels(frame, features_path, section.grouping)
     if y.sum() == 0 or y.sum() == len(y):
         raise DataError(f"{features_path}: evaluation needs healthy and cracked windows")
@@ -308,22 +533,21 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
         except (ValueError, KeyError):
             sets_columns[fs] = []
     runs = []
-    others = [DetectorSpec.of(d, label=d, **detector_params(d, section)) for d in section.detectors if d != "threshold"]
+    conds = tuple(cond_columns)
+    others = [
+        DetectorSpec.of(d, label=d, conditions=conds, **detector_params(d, section))
+        for d in section.detectors
+        if d != "threshold"
+    ]
     if others:
         runs.append((others, list(section.feature_sets)))
     if "threshold" in section.detectors:
         feature = section.threshold_feature
         with_feature = [fs for fs, cols in sets_columns.items() if feature and feature in cols]
-        if with_feature:
-            runs.append(
-                (
-                    [DetectorSpec.of("threshold", label="threshold", **detector_params("threshold", section))],
-                    with_feature,
-                )
-            )
-        else:
-            spec = DetectorSpec.of("threshold", label="threshold", false_alarm_rate=float(section.false_alarm_rate))
-            runs.append(([spec], list(section.feature_sets)))
+        threshold_params = detector_params("threshold", section) if with_feature else {}
+        threshold_params["false_alarm_rate"] = float(section.false_alarm_rate)
+        spec = DetectorSpec.of("threshold", label="threshold", conditions=conds, **threshold_params)
+        runs.append(([spec], with_feature or list(section.feature_sets)))
     try:
         results = [
             evaluate(frame, detectors=specs, feature_sets=sets, protocols=protocols, y=y, params=params)
@@ -341,14 +565,34 @@ def evaluate_features(features_path: str | Path, section: DetectSection, *, fram
     if section.train_within:
         condition_scores, within_failures = _evaluate_within(frame, features_path, section, runs, protocols, y, params)
         failures = pd.concat([failures, within_failures], ignore_index=True)
+    folds = results[0].folds
+    if cond_columns:
+        folds = _fold_extrapolation(frame, features_path, folds, protocols, cond_columns, y, groups, params)
     return EvaluationResult(
         metrics=metrics,
         scores=scores,
         per_scenario=per_scenario,
-        folds=results[0].folds,
+        folds=folds,
         failures=failures,
         params=params,
         condition_scores=condition_scores,
+    )
+
+
+def _fold_extrapolation(frame, features_path, folds, protocols, conditions, y, groups, params):
+    """The folds table with n_test_outside and outside_training
+    (:func:`detect.evaluation.fold_extrapolation`) of each (protocol, fold)."""
+    C, names = _condition_matrix(frame, conditions, features_path), [c.removeprefix("label.") for c in conditions]
+    notes = {}
+    reset = frame.reset_index(drop=True)  # the positions evaluate() splits
+    for protocol in protocols:
+        fold_list = params.folds(reset, protocol, y, groups)
+        for fold, note in zip(fold_list, fold_extrapolation(C, names, y, fold_list), strict=True):
+            notes[(protocol, fold.name)] = note
+    keys = list(zip(folds["protocol"], folds["fold"], strict=True))
+    return folds.assign(
+        n_test_outside=[notes.get(k, (0, ""))[0] for k in keys],
+        outside_training=[notes.get(k, (0, ""))[1] for k in keys],
     )
 
 
