@@ -7,7 +7,7 @@ The features table has one row per analysis window: ids (``recording_id``, ``win
 several channels (``[features] channels``) prefixes every feature column by its channel:
 ``<channel>.<method>.<level>.<feature>``, e.g. ``sensor_1.wavelet.3.energy``; a channel
 name is lower-case letters, digits and underscores and not one of the words of the
-feature-set grammar (:data:`RESERVED_CHANNEL_NAMES`). Other columns (``angle_source``,
+feature-set grammar nor an angle channel (:data:`RESERVED_CHANNEL_NAMES`). Other columns (``angle_source``,
 ``tracked_shaft_frequency``) are never features.
 
 Feature sets (:func:`feature_sets`), side by side, in the table's column order:
@@ -52,6 +52,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
+    "ANGLE_CHANNEL_NAMES",
     "CHANNEL_PATTERN",
     "METHOD_PREFIXES",
     "RESERVED_CHANNEL_NAMES",
@@ -76,17 +77,22 @@ _PREFIXES = frozenset(METHOD_PREFIXES.values())
 
 #: What a channel name of a several-channel table matches (the whole name).
 CHANNEL_PATTERN = re.compile(r"[a-z0-9_]+")
-#: Words no channel may be named: a column ``<word>.<method>...`` or a feature set
-#: ``<word>.<set>`` would read as something else (a set, ``all``, a label or a parameter).
-RESERVED_CHANNEL_NAMES = frozenset({*METHOD_PREFIXES, *_PREFIXES, "all", "label", "param"})
+#: The channels a recording's shaft angle is read from; they are not vibration to analyse.
+ANGLE_CHANNEL_NAMES = frozenset({"shaft_angle", "tacho"})
+#: Words no vibration channel may be named (the one list: ``gearcm import`` refuses them as
+#: channel names and ``[features] channels`` as analysed channels): a column
+#: ``<word>.<method>...`` or a feature set ``<word>.<set>`` would read as something else (a
+#: set, ``all``, a label or a parameter), and the angle channels are no vibration.
+RESERVED_CHANNEL_NAMES = frozenset({*METHOD_PREFIXES, *_PREFIXES, "all", "label", "param", *ANGLE_CHANNEL_NAMES})
 
 
 def channel_name_problem(name: object) -> str | None:
-    """Why ``name`` cannot name a channel of a features table (a sentence), or None."""
+    """Why ``name`` cannot name a (vibration) channel of a features table (a sentence), or None."""
     if not isinstance(name, str) or not CHANNEL_PATTERN.fullmatch(name):
         return f"{name!r} is not a channel name: expected lower-case letters, digits and '_' only"
     if name in RESERVED_CHANNEL_NAMES:
-        return f"{name!r} is a feature-set word; a channel may not be named one of {sorted(RESERVED_CHANNEL_NAMES)}"
+        kind = "a shaft-angle channel, not vibration" if name in ANGLE_CHANNEL_NAMES else "a feature-set word"
+        return f"{name!r} is {kind}; a channel may not be named one of {sorted(RESERVED_CHANNEL_NAMES)}"
     return None
 
 

@@ -64,6 +64,9 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * np.pi
+#: Fewest samples outside the percentile band that make a pulse level of their own
+#: (:func:`tacho_pulse_times`): up to this many minus one glitch samples are ignored.
+_MIN_SPARSE_PULSE_SAMPLES = 3
 
 
 def tacho_pulse_times(
@@ -76,20 +79,29 @@ def tacho_pulse_times(
     """Rising-edge times (s) of a tachometer pulse train.
 
     tacho: (n,) samples (V or any unit); sample_rate in Hz. An edge is a rise through
-    ``threshold`` (default: midway between the 1st and 99th percentiles p1, p99; when they
-    span less than half the range, as for short pulses on about 1 % of the samples or fewer
-    like the simulator's one-sample pulses, the minimum and maximum stand for them) after the
+    ``threshold`` (default: midway between a low level L and a high level H) after the
     signal has been below threshold - h, counted when it reaches threshold + h (Schmitt
-    trigger, h = hysteresis x (p99 - p1)). The time is interpolated linearly between the two
-    samples around the threshold crossing: t = (j + (thr - x_j) / (x_{j+1} - x_j)) / fs.
+    trigger, h = hysteresis x (H - L)). L and H are the 1st and 99th percentiles p1, p99,
+    which a few glitch samples cannot move. Pulses on fewer than about 1 % of the samples
+    (the simulator's one-sample pulses) lie outside [p1, p99]; when three or more samples
+    lie beyond p99 + (p99 - p1) / 2 and their median beyond p99 + (p99 - p1), that median is
+    H (likewise below p1 for L): a level most of the outlying samples share, which one or two
+    glitch samples do not set. The time is interpolated linearly between the two samples
+    around the threshold crossing: t = (j + (thr - x_j) / (x_{j+1} - x_j)) / fs.
     """
     x = np.asarray(tacho, dtype=float)
     if x.ndim != 1 or x.size < 2:
         raise ValueError(f"tacho must be one-dimensional with >= 2 samples, got {x.shape}")
-    lo_p, hi_p = np.percentile(x, [1.0, 99.0])
-    low, high = float(x.min()), float(x.max())
-    if hi_p - lo_p < 0.5 * (high - low):  # sparse pulses: the percentiles see (mostly) the baseline
-        lo_p, hi_p = low, high
+    lo_p, hi_p = (float(v) for v in np.percentile(x, [1.0, 99.0]))
+    band = hi_p - lo_p
+    # Sparse pulses: the percentiles see only the baseline. A level counts when several
+    # samples sit well outside the band (a glitch is one sample; a train has many pulses).
+    above = x[x > hi_p + 0.5 * band]
+    if above.size >= _MIN_SPARSE_PULSE_SAMPLES and (level := float(np.median(above))) > hi_p + band:
+        hi_p = level
+    below = x[x < lo_p - 0.5 * band]
+    if below.size >= _MIN_SPARSE_PULSE_SAMPLES and (level := float(np.median(below))) < lo_p - band:
+        lo_p = level
     span = hi_p - lo_p
     if not span > 0:
         return np.zeros(0)

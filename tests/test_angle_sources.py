@@ -79,6 +79,19 @@ def test_tracking_without_a_clear_ridge_falls_back_to_the_nominal_speed():
     np.testing.assert_array_equal(angle.angle, 2 * np.pi * SHAFT * np.arange(N) / FS)
 
 
+def test_forced_tracking_without_a_clear_ridge_is_refused_not_replaced():
+    """angle_source = "tracked" is the tracked angle or a DataError naming the recording, the
+    field and the tracker's reason; only "auto" falls back to the nominal speed."""
+    noise = _recording({"acceleration": np.random.default_rng(0).standard_normal(N)})  # no mesh harmonic
+    reason = _angle(noise).reason.removeprefix("order tracking on 'acceleration': ")
+    with pytest.raises(DataError) as error:
+        _angle(noise, angle_source="tracked")
+    message = str(error.value)
+    assert message.startswith("rec.mcap: ") and "features.tsa.angle_source = 'tracked'" in message
+    assert f"order tracking on 'acceleration' failed: {reason}" in message
+    assert error.value.path == "rec.mcap" and error.value.field == "features.tsa.angle_source"
+
+
 def test_the_tracked_angle_is_the_order_trackers_on_the_tracking_channel():
     """The stage hands the whole record to track_shaft_angle (tests/test_order_tracking.py
     validates it) with [features.tsa.order_tracking] and the tracking channel; the speed it

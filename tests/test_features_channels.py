@@ -181,6 +181,8 @@ def test_a_recording_with_several_sensors_and_no_channels_is_refused_by_the_stag
         (["sensor_1", "gcm"], "feature-set word"),
         (["all"], "feature-set word"),
         (["label"], "feature-set word"),
+        (["tacho"], "'tacho' is a shaft-angle channel, not vibration"),  # read for the angle, never analysed
+        (["sensor_1", "shaft_angle"], "'shaft_angle' is a shaft-angle channel, not vibration"),
         (["sensor_1", "sensor_1"], "listed twice"),
         ([], "at least one channel"),
     ],
@@ -293,6 +295,7 @@ def test_feature_sets_combine_or_choose_channels():
         ("sensor_1.spectrogram", "unknown feature set"),
         ("Sensor 1.wavelet", "not a channel name"),
         ("wavelet.wavelet", "feature-set word"),
+        ("tacho.wavelet", "shaft-angle channel"),
         ("sensor_1.mrdmd:", "name at least one feature"),
     ],
 )

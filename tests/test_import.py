@@ -890,6 +890,9 @@ def test_tacho_column_round_trip_gives_the_shaft_speed(tmp_path):
         (dict(column=["a", "Wavelet"]), "column", "gives the channel name 'wavelet', which is reserved"),
         (dict(column=["a", "GCM"]), "column", "gives the channel name 'gcm', which is reserved"),
         (dict(column=["a", "all"]), "column", "gives the channel name 'all', which is reserved"),
+        (dict(column=["a", "Label"]), "column", "gives the channel name 'label', which is reserved"),
+        (dict(column=["a", "param"]), "column", "gives the channel name 'param', which is reserved"),
+        (dict(column=["a", "EMD"]), "column", "gives the channel name 'emd', which is reserved"),
         (dict(column=["a", "(%)"]), "column", "column '(%)' gives no channel name"),
         (dict(column="acc", tacho_column="ACC"), "tacho_column", "'ACC' is also a signal column"),
         (dict(channel=[1, 1]), "channel", "channel 1 is given more than once"),
@@ -907,6 +910,24 @@ def test_channel_name_collisions_are_usage_errors_naming_the_option(options, fie
     )
     assert str(info.value).startswith(f"{flag}: ") and message in str(info.value)
     assert info.value.field == field and info.value.exit_code == 2
+
+
+def test_import_and_features_reserve_the_same_channel_names():
+    """One list: a channel name the import refuses is one features.channels refuses, and
+    back: the feature-set words (sets, gcm, all, label, param) and the angle channels."""
+    from gearcm.detect.features import RESERVED_CHANNEL_NAMES, channel_name_problem
+    from gearcm.pipelines.formats.recordings import RESERVED_CHANNELS
+
+    assert RESERVED_CHANNELS is RESERVED_CHANNEL_NAMES
+    words = {"mrdmd", "wavelet", "fourier", "tsa", "emd", "gcm", "all", "label", "param", "shaft_angle", "tacho"}
+    assert RESERVED_CHANNEL_NAMES == words
+    for name in sorted(words | {"sensor_1", "acceleration", "torque"}):
+        try:
+            ImportOptions(column=["a", name])
+            imported = True
+        except ConfigError:
+            imported = False
+        assert imported == (channel_name_problem(name) is None) == (name not in words), name
 
 
 def test_the_command_line_refuses_colliding_columns(tmp_path):

@@ -35,6 +35,7 @@ from gearcm.features.tsa import (
     tsa_regular,
     tsa_residual,
 )
+from gearcm.simulate.recording import tacho_pulses
 
 FS = 20_000.0
 Z = 16
@@ -254,3 +255,28 @@ def test_indicator_dict_keys_and_values():
     assert ind["gcm.difference.fm4"] == pytest.approx(1.5, rel=1e-12)
     assert ind["gcm.difference.er"] == pytest.approx(0.25, rel=1e-12)
     assert ind["gcm.residual.na4"] == pytest.approx(1.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("glitches", [(), (3.0,), (-2.5,), (3.0, 3.0)])
+@pytest.mark.parametrize("train", ["wide", "one-sample", "one-sample, noisy"])
+def test_glitch_samples_leave_every_pulse_detected(train, glitches):
+    """A 0/1 V train of 20 pulses (half-revolution pulses, or the simulator's one-sample
+    pulses on 0.1 % of the samples) with one or two samples far outside it: +3 V on a pulse,
+    or -2.5 V on the baseline. None can add or hide a rising edge, so every true edge is
+    found, within one sample."""
+    f = 20.0
+    theta = steady_angle(seconds=1.0, f_shaft=f, phase=-np.pi)  # low at t = 0: marks at (k + 1/2) / f
+    true_edges = (np.arange(20) + 0.5) / f
+    if train == "wide":
+        tach = tach_from_angle(theta, 1) / 5.0
+    else:
+        tach = tacho_pulses(theta, 1)
+        if train.endswith("noisy"):
+            tach = tach + 0.05 * np.random.default_rng(4).standard_normal(tach.size)
+    pulse_samples, baseline = np.flatnonzero(tach > 0.5), np.flatnonzero(tach < 0.5)
+    for i, glitch in enumerate(glitches):
+        on = pulse_samples if glitch > 0 else baseline
+        tach[on[len(on) // 2 + i]] = glitch
+    pulses = tacho_pulse_times(tach, FS)
+    assert pulses.size == 20
+    np.testing.assert_allclose(pulses, true_edges, atol=1.0 / FS)

@@ -219,6 +219,13 @@ def _tracked_angle(recording, section: FeaturesSection, channels: list[str], sha
     try:
         estimate = track_shaft_angle(samples, signal.sample_rate, shaft, teeth, params=section.tsa.tracking_params())
     except ValueError as error:
+        if section.tsa.angle_source == "tracked":  # forced: used or refused, never replaced
+            raise DataError(
+                f"{path}: features.tsa.angle_source = 'tracked' but order tracking on {name!r} failed: {error}; "
+                "choose 'auto' (falls back to the nominal speed) or 'nominal' for this dataset",
+                path=path,
+                field="features.tsa.angle_source",
+            ) from None
         return ShaftAngle(_nominal_angle(signal, shaft), "nominal", f"order tracking on {name!r}: {error}")
     return ShaftAngle(
         np.asarray(estimate.shaft_angle, dtype=np.float64), "tracked", None, float(estimate.mean_shaft_frequency)
@@ -235,7 +242,8 @@ def recording_shaft_angle(
     :func:`gearcm.features.tsa.shaft_angle_from_pulses`), the angle tracked from a mesh
     harmonic of the tracking channel (:func:`gearcm.features.order_tracking.track_shaft_angle`),
     and, when tracking finds no clear ridge, the nominal constant speed 2 pi f_shaft t (the
-    reason kept). A forced source that the recording lacks is a DataError.
+    reason kept). A forced source is used or refused: one the recording lacks, or forced
+    tracking that finds no clear ridge, is a DataError.
     """
     source = section.tsa.angle_source
     reference = recording.signals[channels[0]]

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gearcm.features.methods import FEATURE_METHODS
+from gearcm.detect.features import RESERVED_CHANNEL_NAMES
 from gearcm.pipelines.errors import ConfigError
 
 __all__ = [
@@ -55,8 +55,9 @@ AXES = ("x", "y", "z")
 SIGNAL_NAME = "acceleration"
 TACHO_NAME = "tacho"
 #: Channel names a signal channel may not take: the angle channels the features stage
-#: reads, and the words of feature-column prefixes and feature sets (``sensor_1.wavelet``).
-RESERVED_CHANNELS = ("shaft_angle", TACHO_NAME, *FEATURE_METHODS, "gcm", "all")
+#: reads, and the words of feature-column prefixes and feature sets (``sensor_1.wavelet``);
+#: the same set as ``[features] channels`` refuses.
+RESERVED_CHANNELS = RESERVED_CHANNEL_NAMES
 
 #: Units accepted by ``--units``: name -> (stored unit, factor to it).
 UNITS = {
@@ -112,9 +113,8 @@ def _column_problems(columns: tuple[str, ...]) -> str | None:
         if not name:
             return f"column {column!r} gives no channel name (it needs a letter or digit)"
         if name in RESERVED_CHANNELS:
-            return (
-                f"column {column!r} gives the channel name {name!r}, which is reserved ({', '.join(RESERVED_CHANNELS)})"
-            )
+            reserved = ", ".join(sorted(RESERVED_CHANNELS))
+            return f"column {column!r} gives the channel name {name!r}, which is reserved ({reserved})"
         if name in seen:
             return f"columns {seen[name]!r} and {column!r} both give the channel name {name!r}"
         seen[name] = column
