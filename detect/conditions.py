@@ -35,6 +35,8 @@ import pandas as pd
 from sklearn.base import BaseEstimator, ClassifierMixin, TransformerMixin, clone
 from sklearn.exceptions import NotFittedError
 
+from .groups import label_number
+
 __all__ = ["ConditionAwareDetector", "ConditionBaseline", "ConditionResiduals", "condition_values"]
 
 
@@ -42,7 +44,9 @@ def condition_values(frame: pd.DataFrame, conditions: Sequence[str]) -> np.ndarr
     """The condition columns of ``frame`` as numbers, shape (n, q) float64.
 
     Label values are stored as strings in a features table ("0", "10", "40"); they are
-    parsed as numbers. Raises ValueError naming the column when it is missing, and the
+    parsed as numbers by :func:`detect.groups.label_number` (as ``--where`` and the
+    protocols read them: plain decimal or scientific, so "1_000", "nan" and "inf" are not
+    numbers); a numeric column is taken as it is. Raises ValueError naming the column when it is missing, and the
     column, row (index label) and value when a value is missing or not a finite number.
     """
     conditions = list(conditions)
@@ -53,7 +57,12 @@ def condition_values(frame: pd.DataFrame, conditions: Sequence[str]) -> np.ndarr
     out = np.empty((len(frame), len(conditions)))
     for j, column in enumerate(conditions):
         raw = frame[column]
-        values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+        if pd.api.types.is_numeric_dtype(raw) and not pd.api.types.is_bool_dtype(raw):
+            values = raw.to_numpy(dtype=float, na_value=np.nan)
+        else:  # label strings (or objects): parsed once per distinct value
+            codes, uniques = pd.factorize(raw, use_na_sentinel=True)
+            parsed = np.array([label_number(v) for v in uniques] + [None], dtype=float)  # None -> NaN
+            values = parsed[np.where(codes < 0, len(uniques), codes)]
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             i = int(bad[0])

@@ -20,7 +20,7 @@ Two tables built from the pooled out-of-fold scores of :func:`detect.evaluation.
 **Conditions.** A condition column (``label.snr_db``, ``label.quality``, ...) that is in
 neither the scores nor the frame is skipped: a table without SNR labels gives one SNR
 level, i.e. no SNR column in the map. Condition values are compared as text after
-:func:`condition_level`: numbers are written with ``%g`` (``"30"`` and ``"30.0"`` are one
+:func:`condition_level`: numbers (:func:`detect.groups.label_number`) are written with ``%g`` (``"30"`` and ``"30.0"`` are one
 level) and a missing value (None, NaN, ``""``, ``"none"``) is the level ``"none"`` (e.g.
 the noise-free recordings of a table whose other recordings carry an SNR). Cracked and
 healthy rows of different condition levels are never compared: the conditions are part of
@@ -51,6 +51,7 @@ import numpy as np
 import pandas as pd
 
 from .evaluation import metric_by
+from .groups import label_number
 from .metrics import BootstrapParams, metric_names
 
 __all__ = [
@@ -123,21 +124,16 @@ def condition_level(value) -> str:
     text = str(value).strip()
     if text.lower() in _MISSING_TEXT:
         return MISSING_LEVEL
-    try:
-        number = float(text)
-    except ValueError:
-        return text
-    return MISSING_LEVEL if math.isnan(number) else f"{number:g}"
+    number = label_number(text)
+    return text if number is None else f"{number:g}"
 
 
 def _level_sort_key(level: str) -> tuple[int, float, str]:
     """Numbers ascending, then text ascending, then the missing level."""
     if level == MISSING_LEVEL:
         return (2, 0.0, "")
-    try:
-        return (0, float(level), "")
-    except ValueError:
-        return (1, 0.0, level)
+    number = label_number(level)
+    return (1, 0.0, level) if number is None else (0, number, "")
 
 
 def label_values(scores: pd.DataFrame, frame: pd.DataFrame | None, name: str) -> np.ndarray | None:

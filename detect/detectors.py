@@ -94,7 +94,7 @@ from sklearn.utils import Tags
 from sklearn.utils.multiclass import type_of_target
 from sklearn.utils.validation import column_or_1d
 
-from .conditions import ConditionAwareDetector
+from .conditions import ConditionAwareDetector, _baseline_step
 from .forests import fit_isolation_forest, fit_random_forest, predict_proba_random_forest, score_isolation_forest
 from .thresholds import (
     CalibrationSizeError,
@@ -399,10 +399,26 @@ class Detector(ClassifierMixin, BaseEstimator):
         mask[self._feature_positions()[kept]] = True
         return mask
 
-    def _occlusion(self, A: np.ndarray, reference: np.ndarray, max_cells: int = 2_000_000) -> np.ndarray:
-        """contribution_ij = score(x_i) - score(x_i with feature j set to reference_j)."""
+    def _occlusion_reference(self, A: np.ndarray) -> np.ndarray:
+        """(n, p): the value that stands in for each cell of A when it is occluded -- the feature's
+        healthy training median (``reference_``); with a condition baseline, the baseline at the
+        row's condition (the mean of the models' baselines, as
+        :meth:`detect.conditions.ConditionAwareDetector.expected` reports it), i.e. a residual of
+        0, since the models score the residuals: the pooled median is a deviation at every other
+        condition, and occluding to it credited a feature that follows the condition with the
+        deviation of the median from its baseline instead of the row's own."""
+        reference = np.tile(self.reference_, (A.shape[0], 1))
+        if self._condition_step is not None:
+            expected = np.mean([_baseline_step(model).expected(A) for model in self._models()], axis=0)
+            reference[:, self._feature_positions()] = expected
+        return reference
+
+    def _occlusion(self, A: np.ndarray, max_cells: int = 2_000_000) -> np.ndarray:
+        """contribution_ij = score(x_i) - score(x_i with feature j set to its reference r_ij)
+        (:meth:`_occlusion_reference`)."""
         n, p = A.shape
         base = self._score(A)
+        reference = self._occlusion_reference(A)
         C = np.zeros((n, p))
         rows_per_chunk = max(1, max_cells // max(p * p, 1))
         for start in range(0, n, rows_per_chunk):
@@ -410,7 +426,7 @@ class Detector(ClassifierMixin, BaseEstimator):
             m = block.shape[0]
             tiled = np.repeat(block, p, axis=0)  # (m p, p), row i*p + j occludes feature j
             j = np.tile(np.arange(p), m)
-            tiled[np.arange(m * p), j] = reference[j]
+            tiled[np.arange(m * p), j] = reference[start : start + m].ravel()
             C[start : start + m] = base[start : start + m, None] - self._score(tiled).reshape(m, p)
         return C
 
@@ -573,7 +589,8 @@ class SVMDetector(_SupervisedDetector):
     class_weight). Default threshold: margin 0 (the SVC's own decision; no Platt scaling,
     which would need an internal, ungrouped cross-validation). explain: for a linear kernel
     coefficient x standardised value; otherwise occlusion -- score minus the score with the
-    feature set to its healthy training median.
+    feature set to its healthy training median (with a condition baseline: to the baseline
+    at the row's condition).
     """
 
     def __init__(
@@ -603,7 +620,7 @@ class SVMDetector(_SupervisedDetector):
             C = np.zeros(A.shape)
             C[:, self._used_mask()] = Z * np.asarray(self.model_[-1].coef_).ravel()
             return C
-        return self._occlusion(A, self.reference_)
+        return self._occlusion(A)
 
 
 # --------------------------------------------------------------------------- novelty
@@ -706,7 +723,10 @@ class _NoveltyDetector(Detector):
         elif self._needs_scale or self.n_components is not None:
             steps.append(("scale", StandardScaler()))
         if self.n_components is not None:
-            steps.append(("reduce", _reducer(self.n_components, H.shape[0], H.shape[1])))
+            # the PCA sees what the imputer leaves: the feature columns (not the conditions, which
+            # the baseline step consumes) that have a value in some healthy row
+            n_features = int(np.isfinite(H[:, self._feature_positions()]).any(axis=0).sum())
+            steps.append(("reduce", _reducer(self.n_components, H.shape[0], n_features)))
         return steps
 
     def _score(self, A):
@@ -714,7 +734,7 @@ class _NoveltyDetector(Detector):
         return np.mean(S, axis=0) if self._fold_aggregate == "mean" else np.median(S, axis=0)
 
     def _contributions(self, A):
-        return self._occlusion(A, self.reference_)
+        return self._occlusion(A)
 
 
 class IsolationForestDetector(_NoveltyDetector):
@@ -731,7 +751,8 @@ class IsolationForestDetector(_NoveltyDetector):
     ``"cross_fit"``: the fold forests calibrate, one forest of n_estimators trees on every
     healthy row scores. ``"in_sample"``: one forest, its own training scores (optimistic
     when p is large).
-    explain: occlusion against the healthy training median.
+    explain: occlusion against the healthy training median (with a condition baseline: the
+    baseline at the row's condition).
 
     Limitation: a value beyond the healthy training range lands in the same leaf as the
     most extreme training row, so the score saturates and does not grow with the size of a

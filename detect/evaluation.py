@@ -36,7 +36,8 @@ before "#"):
   train_one_severity, pooled metrics pair rows within a fold). ``forward:<label><=<v>``:
   the one fold of the cut v (train <= v, test > v).
 
-  Order of a label's values: as numbers when every value parses as one ("5" < "10";
+  Order of a label's values: as numbers when every value is one
+  (:func:`detect.groups.label_number`: plain decimal or scientific; "5" < "10";
   "10" and "10.0" are one value, named by its shortest form, "10"), else as text
   (``forward`` refuses a mix of numbers and text). Neither protocol divides a physical
   recording: a group with rows at two values of the label is refused with its name (e.g.
@@ -78,7 +79,7 @@ from sklearn.model_selection import StratifiedGroupKFold
 from .conditions import condition_values
 from .detectors import make_detector
 from .features import resolve_feature_set, select
-from .groups import check_no_leakage, cracked_labels, physical_groups, twin_groups
+from .groups import check_no_leakage, cracked_labels, label_number, physical_groups, twin_groups
 from .metrics import BootstrapParams, metric_table, roc_auc
 
 __all__ = [
@@ -198,17 +199,11 @@ def _number_text(value: float) -> str:
 
 def _ordered_levels(values: np.ndarray, protocol: str, label: str) -> tuple[np.ndarray, list[str], list]:
     """The value of every row as its level name, the level names in order, and their sort
-    keys: numbers (named by :func:`_number_text`) when every value parses as a finite or
-    infinite number, else the texts themselves (sorted as text)."""
+    keys: numbers (named by :func:`_number_text`) when every value is a number
+    (:func:`detect.groups.label_number`, as for ``--where`` and the condition columns), else
+    the texts themselves (sorted as text)."""
     texts = sorted(set(values))
-    numbers = {}
-    for text in texts:
-        try:
-            number = float(text)
-        except ValueError:
-            continue
-        if not math.isnan(number):
-            numbers[text] = number
+    numbers = {text: number for text in texts if (number := label_number(text)) is not None}
     if len(numbers) == len(texts):
         names = {text: _number_text(numbers[text]) for text in texts}
         keys = sorted({numbers[t] for t in texts})
@@ -255,10 +250,9 @@ def _label_protocol_folds(frame: pd.DataFrame, protocol: str, groups: np.ndarray
         cuts = [(j, levels[j]) for j in range(len(levels) - 1)]
     else:
         numeric = isinstance(keys[0], float)
-        try:
-            cut_key = float(cut) if numeric else cut
-        except ValueError:
-            raise ValueError(f"protocol {protocol!r}: the cut {cut!r} is not a number; {label} is numeric") from None
+        cut_key = label_number(cut) if numeric else cut
+        if cut_key is None:
+            raise ValueError(f"protocol {protocol!r}: the cut {cut!r} is not a number; {label} is numeric")
         below = sum(k <= cut_key for k in keys)  # keys are sorted: the values at or below the cut
         if below in (0, len(keys)):
             side = "at or below" if below == 0 else "above"

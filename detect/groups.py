@@ -29,6 +29,7 @@ the same run) have the same key: they are the same physical recording.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -39,10 +40,39 @@ __all__ = [
     "twin_groups",
     "deduplicate_twins",
     "check_no_leakage",
+    "label_number",
+    "NUMBER_PATTERN",
 ]
+
+#: a plain decimal or scientific number: "10", "-3", "+5", ".5", "5.", "40.5", "1e3", "2.5E-2"
+#: (ASCII digits only: no "1_000", no "nan"/"inf", no hexadecimal, no other scripts' digits)
+NUMBER_PATTERN = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_NUMBER_RE = re.compile(NUMBER_PATTERN)
 
 _TRUE = {"true", "1", "yes", "cracked"}
 _FALSE = {"false", "0", "no", "healthy"}
+
+
+def label_number(text) -> float | None:
+    """A label value as a finite number, or None when it is not one.
+
+    The one reading of numbers in label values, shared by the ``--where`` filter
+    (:mod:`detect.selection`), the protocols' levels (:mod:`detect.evaluation`), the
+    condition columns (:func:`detect.conditions.condition_values`) and the detectability
+    levels (:mod:`detect.detectability`), so that they agree on which values are numbers.
+    ``text`` (a str; other values are read as ``str(text)``) must be :data:`NUMBER_PATTERN`,
+    surrounding whitespace allowed; Python's ``float`` would also take "1_000", "nan",
+    "inf" and non-ASCII digits, which are text here. A number too large for a float
+    ("1e999") is None too.
+
+    >>> [label_number(t) for t in ("10", " 40.5 ", "1e3", "-.5", "1_000", "nan", "inf", "", "iso5")]
+    [10.0, 40.5, 1000.0, -0.5, None, None, None, None, None]
+    """
+    text = (text if isinstance(text, str) else str(text)).strip()
+    if _NUMBER_RE.fullmatch(text) is None:
+        return None
+    value = float(text)
+    return value if math.isfinite(value) else None
 
 
 def _missing(value) -> bool:

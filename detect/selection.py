@@ -16,8 +16,10 @@ written without its ``label.`` prefix (the prefix is accepted too)::
 ``not`` binds tighter than ``and``, which binds tighter than ``or``; keywords are case
 insensitive. Label values are strings in a features table, so the comparison rules are:
 
-- when the row's value and the literal both parse as numbers they are compared as
-  numbers ("10" == 10.0, "5" < "10"), whether the literal is quoted or not;
+- when the row's value and the literal both parse as numbers
+  (:func:`detect.groups.label_number`: plain decimal or scientific numbers, so not "1_000",
+  "nan" or "inf") they are compared as numbers ("10" == 10.0, "5" < "10"), whether the
+  literal is quoted or not;
 - otherwise ``==`` / ``!=`` / ``in`` compare the text exactly (``health == "healthy"``);
 - ``<``, ``<=``, ``>``, ``>=`` need a number on the right; a row whose value is not a
   number (or is empty) does not satisfy them;
@@ -25,7 +27,8 @@ insensitive. Label values are strings in a features table, so the comparison rul
 
 The parser is a tokenizer and a recursive descent over the grammar above: nothing in the
 text is ever evaluated as Python (a filter from a config or a command line runs no code).
-A syntax error is a ValueError pointing at the position; a label the table lacks is a
+A syntax error -- including parentheses and ``not``s nested deeper than
+``MAX_NESTING`` (100) -- is a ValueError pointing at the position; a label the table lacks is a
 ValueError naming it and listing the table's labels.
 
 Examples
@@ -43,7 +46,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 import operator
 import re
 from collections.abc import Callable
@@ -52,6 +54,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from .groups import NUMBER_PATTERN, label_number
+
 __all__ = ["Where", "parse_where", "where_mask"]
 
 LABEL_PREFIX = "label."
@@ -59,7 +63,7 @@ LABEL_PREFIX = "label."
 #: token kinds and their patterns, tried in this order at each position
 _TOKENS = (
     ("space", r"\s+"),
-    ("number", r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z_\d.])"),
+    ("number", NUMBER_PATTERN + r"(?![A-Za-z_\d.])"),
     ("string", r"\"(?:[^\"\\]|\\.)*\"|'(?:[^'\\]|\\.)*'"),
     ("name", r"[A-Za-z_][A-Za-z0-9_.]*"),
     ("operator", r"==|!=|<=|>=|<|>"),
@@ -110,13 +114,10 @@ class _BoolOp:
 _Node = _Comparison | _Not | _BoolOp
 
 
-def _as_number(text: str) -> float | None:
-    """``text`` as a float when it parses as one (NaN counts as not a number)."""
-    try:
-        value = float(text)
-    except ValueError:
-        return None
-    return None if math.isnan(value) else value
+#: the deepest nesting of parentheses and "not"s a filter may have: the parser recurses once
+#: per level, and a deeper filter would exhaust Python's stack (RecursionError) instead of
+#: getting a syntax error; no real filter comes near it
+MAX_NESTING = 100
 
 
 def _syntax_error(expr: str, position: int, reason: str) -> ValueError:
@@ -149,6 +150,7 @@ class _Parser:
         self.expr = expr
         self.tokens = _tokens(expr)
         self.index = 0
+        self.depth = 0  # the open parentheses and "not"s around the current token
 
     @property
     def token(self) -> _Token:
@@ -186,16 +188,31 @@ class _Parser:
             operands.append(self.negation())
         return operands[0] if len(operands) == 1 else _BoolOp("and", tuple(operands))
 
+    def nest(self, token: _Token) -> None:
+        """Enter one more level of nesting at ``token``; ValueError beyond MAX_NESTING."""
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            raise _syntax_error(
+                self.expr, token.position, f"the filter nests parentheses and 'not's deeper than {MAX_NESTING} levels"
+            )
+
     def negation(self) -> _Node:
-        if self.take("keyword", "not"):
-            return _Not(self.negation())
+        token = self.take("keyword", "not")
+        if token:
+            self.nest(token)
+            node: _Node = _Not(self.negation())
+            self.depth -= 1
+            return node
         return self.primary()
 
     def primary(self) -> _Node:
-        if self.take("punct", "("):
+        token = self.take("punct", "(")
+        if token:
+            self.nest(token)
             node = self.disjunction()
             if not self.take("punct", ")"):
                 raise self.error("expected ')'")
+            self.depth -= 1
             return node
         return self.comparison()
 
@@ -238,11 +255,11 @@ class _Parser:
         token = self.token
         if token.kind == "number":
             self.index += 1
-            return _Literal(token.text, float(token.text))
+            return _Literal(token.text, label_number(token.text))
         if token.kind == "string":
             self.index += 1
             text = re.sub(r"\\(.)", r"\1", token.text[1:-1])
-            return _Literal(text, _as_number(text))
+            return _Literal(text, label_number(text))
         if token.kind == "name":
             raise self.error(f'expected a number or a quoted text value (e.g. "{token.text}")')
         raise self.error("expected a number or a quoted text value")
@@ -320,7 +337,7 @@ def _compare(node: _Comparison, column: pd.Series) -> np.ndarray:
 
 def _decide(node: _Comparison, text: str) -> bool:
     """Whether a cell holding ``text`` satisfies the comparison (module docstring rules)."""
-    number = _as_number(text)
+    number = label_number(text)
 
     def equal(literal: _Literal) -> bool:
         if number is not None and literal.number is not None:

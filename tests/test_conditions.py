@@ -126,7 +126,6 @@ def test_extrapolation_is_allowed_and_flagged():
 
 def test_explain_names_the_damaged_feature_with_its_expected_value():
     frame = _gearbox(np.random.default_rng(3), windows=10)
-    load = condition_values(frame, ["label.load_percent"])[:, 0]
     y = (frame["label.health"] == "cracked").to_numpy().astype(int)
     X = _design(frame, True)
     d = make_detector("mahalanobis", conditions=("label.load_percent",)).fit(X, y, groups=frame["recording_id"])
@@ -137,7 +136,64 @@ def test_explain_names_the_damaged_feature_with_its_expected_value():
     assert "label.load_percent" not in set(table["feature"])  # the condition is not a feature
     np.testing.assert_allclose(top["value"], X["fourier.1.f1"].to_numpy()[cracked])
     np.testing.assert_allclose(top["expected"], d.expected(X.iloc[cracked])["fourier.1.f1"])
-    assert np.isfinite(load).all()
+    # value - expected is the deviation scored: the crack's +6 sd (f1 does not follow the load,
+    # so its healthy baseline is about 0; 4 sd of window noise either way)
+    assert (np.abs(top["value"] - top["expected"] - 6.0) < 4.0).all()
+    assert abs(top["expected"]).max() < 1.0
+
+
+def _load_follower(rng, windows=12, shift=6.0, p=5):
+    """Healthy recordings (3 per load of LOADS) whose f0 rises 0.4 per load percent (16 sd over
+    0-40 %) and f1..f4 are noise, and 8 cracked windows at 40 % load with f0 raised by ``shift``
+    sd: the damaged feature is the one that also follows the load."""
+    rows, y = [], []
+    for load in LOADS:
+        for _ in range(3 * windows):
+            rows.append([*rng.normal(size=p), load])
+            rows[-1][0] += 0.4 * load
+            y.append(0)
+    for _ in range(8):
+        rows.append([*rng.normal(size=p), 40.0])
+        rows[-1][0] += 0.4 * 40 + shift
+        y.append(1)
+    columns = [f"f{j}" for j in range(p)] + ["label.load_percent"]
+    return pd.DataFrame(rows, columns=columns), np.asarray(y)
+
+
+@pytest.mark.parametrize("name", ["lof", "one_class_svm"])
+def test_occlusion_drivers_occlude_to_the_baseline_at_the_rows_condition(name):
+    # the model scores residuals from the baseline at the row's load: occluding f0 to its pooled
+    # healthy median (about 0.4 x 20 = 8) instead of its baseline at 40 % (16) would put it 8 sd
+    # *below* its baseline -- more anomalous than the +6 sd crack -- and credit f0 negatively
+    X, y = _load_follower(np.random.default_rng(11))
+    d = make_detector(name, conditions=("label.load_percent",)).fit(X, y)
+    cracked = np.flatnonzero(y == 1)
+    assert (d.predict(X.iloc[cracked]) == 1).all()
+    table = d.explain(X.iloc[cracked], top_k=5)
+    top = table[table["rank"] == 1]
+    assert (top["feature"] == "f0").all()
+    f0 = table[table["feature"] == "f0"]
+    assert (f0["contribution"] > 0).all()
+    np.testing.assert_allclose(f0["expected"], 16.0, atol=1.0)  # the baseline at 40 %
+    # occluding f0 to its baseline removes its deviation: the score falls to about a healthy row's
+    occluded = X.iloc[cracked].assign(f0=f0["expected"].to_numpy())
+    np.testing.assert_allclose(
+        f0["contribution"].to_numpy(), d.score_samples(X.iloc[cracked]) - d.score_samples(occluded), rtol=1e-9
+    )
+    assert (d.predict(occluded) == 0).mean() >= 0.75
+
+
+@pytest.mark.parametrize("name", ["lof", "mahalanobis"])
+def test_n_components_counts_the_features_not_the_conditions(name):
+    # 2 features + the load: the baseline step leaves 2 columns, so n_components=3 keeps 2,
+    # as the same detector does on the 2 residual columns (PCA keeps at most the columns it has)
+    X, y = _load_follower(np.random.default_rng(12), p=2)
+    d = make_detector(name, conditions=("label.load_percent",), n_components=3).fit(X, y)
+    models = d.detector_._models()
+    pipelines = [m["prep"] if isinstance(m, dict) else m for m in models]
+    assert all(pl.named_steps["reduce"].n_components_ == 2 for pl in pipelines)
+    two = make_detector(name, conditions=("label.load_percent",), n_components=2).fit(X, y)
+    np.testing.assert_allclose(d.score_samples(X), two.score_samples(X))
 
 
 @pytest.mark.parametrize("name", ["logistic", "random_forest", "svm", "threshold"])

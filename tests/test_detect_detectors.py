@@ -200,6 +200,19 @@ def test_missing_values_and_empty_columns(name):
     np.testing.assert_allclose(d.score_samples(frame[list("fedcba")]), s)
 
 
+@pytest.mark.parametrize("name", NOVELTY)
+def test_n_components_counts_the_columns_the_imputer_keeps(name):
+    # 6 columns, one without any value: the imputer keeps 5, so n_components=6 keeps 5 components
+    # (a PCA of 6 components on 5 columns cannot be fitted)
+    rng = np.random.default_rng(10)
+    X, y, g = _clustered(rng, 8, 8, shift=4.0)
+    X[:, 4] = np.nan
+    d = _detector(name, n_components=6).fit(X, y, groups=g)
+    pipelines = [m["prep"] if isinstance(m, dict) else m for m in d._models()]
+    assert all(pl.named_steps["reduce"].n_components_ == 5 for pl in pipelines)
+    assert roc_auc_score(y, d.score_samples(X)) > 0.9
+
+
 def test_estimator_contract_and_registry():
     for name, cls in DETECTORS.items():
         d = make_detector(name)

@@ -40,7 +40,18 @@ def training(synthetic_frame):
 
 
 def bundle_of(model) -> dict:
-    return {"format": MODEL_FORMAT, "detector": model, "columns": ["a"], "schema": [["a", "float64"]], "where": None}
+    """A bundle with every key :func:`load_model` requires (the detector's own conditions)."""
+    ranges = {c.removeprefix("label."): [lo, hi] for c, (lo, hi) in getattr(model, "condition_range_", {}).items()}
+    return {
+        "format": MODEL_FORMAT,
+        "detector": model,
+        "columns": ["a"],
+        "schema": [["a", "float64"]],
+        "features_config_hash": "",
+        "conditions": list(ranges),
+        "condition_ranges": ranges,
+        "where": None,
+    }
 
 
 def plain(value) -> bool:
@@ -171,6 +182,45 @@ def test_a_skops_file_of_a_foreign_class_is_refused(tmp_path):
     assert skops.io.get_untrusted_types(file=path) == ["fractions.Fraction"]
     with pytest.raises(DataError, match=r"names the type\(s\) fractions.Fraction"):
         load_model(path)
+
+
+@pytest.mark.parametrize(
+    ("change", "said"),
+    [
+        ({"detector": 1}, "its detector is of type 'int', not a gearcm detector"),
+        ({"detector": make_detector("threshold")}, "its detector (ThresholdDetector) is not fitted"),
+        ({"schema": None}, "its schema is not a list of [name, dtype] pairs"),
+        ({"columns": "a"}, "its columns are not a list of feature names"),
+        ({"features_config_hash": 3}, "its features_config_hash is not a text"),
+        (
+            {"conditions": ["load_percent"]},
+            "its conditions ['load_percent'] do not match its detector (ThresholdDetector, not condition-aware)",
+        ),
+        ({"conditions": None}, "its conditions are not a list of label names"),
+    ],
+)
+def test_a_bundle_missing_or_misfilling_a_key_is_refused_naming_the_file(tmp_path, good_file, change, said):
+    import skops.io
+
+    bundle = {**load_model(good_file), **change}
+    path = tmp_path / "odd.skops"
+    skops.io.dump(bundle, path)
+    with pytest.raises(DataError) as info:
+        load_model(path)
+    assert str(info.value) == f"{path}: not a usable gearcm model file ({MODEL_FORMAT}): {said}"
+    assert info.value.path == str(path)
+
+
+def test_cli_apply_of_a_bundle_without_its_keys_is_exit_1_without_traceback(tmp_path, training, write_table):
+    import skops.io
+
+    table = write_table(tmp_path / "f.parquet", training[0])
+    model = tmp_path / "model.skops"
+    skops.io.dump({"format": MODEL_FORMAT, "detector": 1}, model)  # it used to die with KeyError 'schema'
+    result = CliRunner().invoke(app, ["detect", "apply", str(model), str(table)])
+    out = " ".join(result.output.split())
+    assert result.exit_code == 1 and "Traceback" not in out
+    assert f"{model}: not a usable gearcm model file ({MODEL_FORMAT}): it lacks the key(s) columns, conditions" in out
 
 
 class _Payload:

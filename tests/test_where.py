@@ -10,7 +10,11 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from gearcm.detect.selection import parse_where, where_mask
+from gearcm.detect.conditions import condition_values
+from gearcm.detect.detectability import condition_level
+from gearcm.detect.evaluation import protocol_folds
+from gearcm.detect.groups import label_number
+from gearcm.detect.selection import MAX_NESTING, parse_where, where_mask
 from gearcm.pipelines.cli import app
 from gearcm.pipelines.errors import ConfigError, DataError
 from gearcm.pipelines.stages.detect import DetectSection, apply_model, load_model, train_model
@@ -104,6 +108,77 @@ def test_syntax_errors_point_at_the_position(expr, position, reason):
     # the caret line sits under the offending character
     expression_line, caret_line = message.splitlines()[1:3]
     assert expression_line == f"    {expr}" and caret_line.index("^") == 4 + position - 1
+
+
+@pytest.mark.parametrize("opening", ["(", "not ", "not ("])
+def test_deep_nesting_is_a_positioned_syntax_error_not_a_recursion_error(opening):
+    frame = pd.DataFrame({"label.a": ["1", "2"]})
+    closing = ")" * opening.count("(")
+    at_limit = (
+        opening * (MAX_NESTING // len(opening.split())) + "a == 1" + closing * (MAX_NESTING // len(opening.split()))
+    )
+    assert len(mask(frame, at_limit)) == 2  # the deepest allowed filter parses and evaluates
+    for depth in (MAX_NESTING + 1, 3000):
+        expr = opening * depth + "a == 1" + closing * depth
+        with pytest.raises(ValueError, match=f"deeper than {MAX_NESTING} levels at position") as info:
+            parse_where(expr)
+        caret = info.value.args[0].splitlines()[2].index("^") - 4
+        # the caret points at the first parenthesis or "not" beyond the limit
+        assert expr[caret] in "(n" and expr[:caret].count("(") + expr[:caret].count("not") == MAX_NESTING
+
+
+#: label texts that Python's float() reads as numbers but are not plain numbers, and ordinary ones
+LABEL_TEXTS = [
+    "10",
+    "10.0",
+    " 40 ",
+    "1e1",
+    "-2.5",
+    ".5",
+    "5.",
+    "+3",
+    "1_000",
+    "nan",
+    "inf",
+    "-inf",
+    "1e999",
+    "0x10",
+    "\u0661\u0660",
+    "ten",
+    "",
+]
+
+
+@pytest.mark.parametrize("text", LABEL_TEXTS)
+def test_where_conditions_protocols_and_detectability_read_label_numbers_alike(text):
+    number = label_number(text)
+    assert (number is None) == (
+        text.strip() in ("1_000", "nan", "inf", "-inf", "1e999", "0x10", "\u0661\u0660", "ten", "")
+    )
+    one = pd.DataFrame({"label.v": [text]})
+    # --where: an ordering comparison holds only for a number, and == compares it as one
+    assert mask(one, "v >= -1e300") == [number is not None]
+    if number is not None:
+        assert mask(one, f"v == {number!r}") == [True]
+    # --condition: the number, or a ValueError naming the cell
+    if number is None:
+        with pytest.raises(ValueError, match="must be a finite number"):
+            condition_values(one, ["label.v"])
+    else:
+        assert condition_values(one, ["label.v"]).tolist() == [[number]]
+    # protocols: with a second value "7", a numeric label splits forward, a text one is refused
+    two = pd.DataFrame({"label.v": [text, "7"], "label.health": ["healthy", "healthy"]})
+    if text == "":
+        pass  # an empty label is a missing one for the protocols
+    elif number is None:
+        with pytest.raises(ValueError, match="mix numbers and text"):
+            protocol_folds(two, "forward:v", y=[0, 0], groups=["a", "b"])
+    else:
+        (fold,) = protocol_folds(two, "forward:v", y=[0, 0], groups=["a", "b"])
+        assert fold.train.tolist() == ([0] if number <= 7 else [1])
+    # detectability: a number is one level whatever its spelling, a text is itself
+    missing = text.strip() in ("", "nan")  # the detectability map's missing level
+    assert condition_level(text) == ("none" if missing else text.strip() if number is None else f"{number:g}")
 
 
 def test_an_unknown_label_is_named_with_the_labels_of_the_table(labels):

@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from gearcm import __version__
-from gearcm.detect.conditions import condition_values
-from gearcm.detect.detectors import DETECTORS, aggregate_by_recording, make_detector
+from gearcm.detect.conditions import ConditionAwareDetector, condition_values
+from gearcm.detect.detectors import DETECTORS, Detector, aggregate_by_recording, make_detector
 from gearcm.detect.evaluation import (
     DetectorSpec,
     EvaluationParams,
@@ -307,7 +307,53 @@ def load_model(model_path: str | Path) -> dict[str, Any]:
         raise DataError(f"{path}: not a readable gearcm model file ({type(error).__name__}: {error})") from None
     if not isinstance(bundle, dict) or bundle.get("format") != MODEL_FORMAT or "detector" not in bundle:
         raise DataError(f"{path}: not a gearcm model file (expected format {MODEL_FORMAT})")
+    problem = _bundle_problem(bundle)
+    if problem:
+        raise DataError(f"{path}: not a usable gearcm model file ({MODEL_FORMAT}): {problem}", path=path)
     return bundle
+
+
+def _strings(value) -> bool:
+    return isinstance(value, list) and all(isinstance(item, str) for item in value)
+
+
+def _bundle_problem(bundle: dict[str, Any]) -> str:
+    """What makes a loaded bundle unusable by :func:`apply_model` ("" when nothing): a key of
+    the module docstring's bundle that :func:`apply_model` reads is missing or of the wrong
+    kind, or the detector is not a fitted gearcm detector matching the bundle's conditions."""
+    required = ("detector", "columns", "conditions", "condition_ranges", "schema", "features_config_hash")
+    missing = [key for key in required if key not in bundle]
+    if missing:
+        return f"it lacks the key(s) {', '.join(missing)}"
+    detector, conditions, ranges = bundle["detector"], bundle["conditions"], bundle["condition_ranges"]
+    if not isinstance(detector, (Detector, ConditionAwareDetector)):
+        return f"its detector is of type {type(detector).__name__!r}, not a gearcm detector"
+    if not hasattr(detector, "threshold_"):
+        return f"its detector ({type(detector).__name__}) is not fitted"
+    if not _strings(bundle["columns"]) or not bundle["columns"]:
+        return "its columns are not a list of feature names"
+    schema = bundle["schema"]
+    if not isinstance(schema, list) or not all(
+        isinstance(item, list) and _strings(item) and len(item) == 2 for item in schema
+    ):
+        return "its schema is not a list of [name, dtype] pairs"
+    if not isinstance(bundle["features_config_hash"], str):
+        return "its features_config_hash is not a text"
+    if not _strings(conditions):
+        return "its conditions are not a list of label names"
+    if bool(conditions) != isinstance(detector, ConditionAwareDetector):
+        return (
+            f"its conditions {conditions} do not match its detector ({type(detector).__name__}, "
+            f"{'not ' if conditions else ''}condition-aware)"
+        )
+    if not isinstance(ranges, dict) or not all(
+        isinstance(ranges.get(c), list)
+        and len(ranges[c]) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in ranges[c])
+        for c in conditions
+    ):
+        return "its condition_ranges do not give [min, max] for every condition"
+    return ""
 
 
 # --------------------------------------------------------------------------- train / apply
