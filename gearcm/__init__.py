@@ -11,10 +11,14 @@ itself calls (docs/api.md walks through a session). Its names load on first use,
 Configs and runs
     :func:`load_config`, :func:`run`, :func:`simulate_recording`
 Features
-    :class:`FeatureParams`, :class:`WindowFeatures`, :class:`WindowSpec`
+    :class:`FeatureParams`, :class:`WindowFeatures`, :class:`WindowSpec`,
+    :func:`track_shaft_angle` (the shaft angle without a tachometer)
 Detection on a features table (a pandas DataFrame)
     :func:`feature_sets`, :func:`select`, :func:`cracked_labels`, :func:`physical_groups`,
-    :func:`make_detector`, :func:`aggregate_by_recording`, :func:`evaluate`
+    :func:`where_mask`, :func:`condition_values`, :func:`make_detector`,
+    :func:`aggregate_by_recording`, :func:`evaluate`
+Model files (what ``gearcm detect train`` / ``apply`` call)
+    :func:`train_model`, :func:`apply_model`
 Errors
     :class:`GearcmError`, :class:`ConfigError`, :class:`DataError`
 
@@ -102,13 +106,18 @@ _API = {
     "FeatureParams": ("gearcm.features.methods", "FeatureParams"),
     "WindowFeatures": ("gearcm.features.methods", "WindowFeatures"),
     "WindowSpec": ("gearcm.features.windows", "WindowSpec"),
+    "track_shaft_angle": ("gearcm.features.order_tracking", "track_shaft_angle"),
     "feature_sets": ("gearcm.detect.features", "feature_sets"),
     "select": ("gearcm.detect.features", "select"),
     "cracked_labels": ("gearcm.detect.groups", "cracked_labels"),
     "physical_groups": ("gearcm.detect.groups", "physical_groups"),
+    "where_mask": ("gearcm.detect.selection", "where_mask"),
+    "condition_values": ("gearcm.detect.conditions", "condition_values"),
     "make_detector": ("gearcm.detect.detectors", "make_detector"),
     "aggregate_by_recording": ("gearcm.detect.detectors", "aggregate_by_recording"),
     "evaluate": ("gearcm.detect.evaluation", "evaluate"),
+    "train_model": ("gearcm.pipelines.stages.detect", "train_model"),
+    "apply_model": ("gearcm.pipelines.stages.detect", "apply_model"),
     "GearcmError": ("gearcm.pipelines.errors", "GearcmError"),
     "ConfigError": ("gearcm.pipelines.errors", "ConfigError"),
     "DataError": ("gearcm.pipelines.errors", "DataError"),
