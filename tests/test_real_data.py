@@ -44,8 +44,7 @@ def hunting_period_speed(x: np.ndarray, sample_rate: float) -> float:
 def test_excerpt_imports_four_sensors_and_tracks_the_shaft(tmp_path):
     index = tmp_path / "index.csv"
     index.write_text(
-        "file,health,shaft_speed_rpm,teeth_driving,teeth_driven,load_percent\n"
-        f"{EXCERPT},healthy,1800,32,80,40\n"
+        f"file,health,shaft_speed_rpm,teeth_driving,teeth_driven,load_percent\n{EXCERPT},healthy,1800,32,80,40\n"
     )
     options = ImportOptions(column=COLUMNS, sample_rate=SAMPLE_RATE, units="1")
     import_dataset(index, tmp_path / "dataset", options)
@@ -66,3 +65,16 @@ def test_excerpt_imports_four_sensors_and_tracks_the_shaft(tmp_path):
     assert abs(tracked / expected - 1) < 5e-4, (tracked, expected)
     # the shaft runs below the nominal 30 Hz at 40 % load (slip), by more than the tolerance
     assert tracked < 30.0 * (1 - 1e-3)
+
+    # the report's signal figures draw the first analysed channel, not a missing 'acceleration'
+    from gearcm.pipelines.formats.tables import read_table
+    from gearcm.pipelines.report.figures import fig_components, fig_revolution, fig_spectrum, report_channel
+
+    _, provenance = read_table(table)
+    assert report_channel(recording, provenance) == "sensor_1"
+    for figure in (
+        fig_revolution("h30hz40", recording, recording, "sensor_1"),
+        fig_spectrum("h30hz40", recording, recording, "sensor_1"),
+        fig_components("h30hz40", recording, recording, provenance),
+    ):
+        assert figure.axes and figure.axes[0].lines

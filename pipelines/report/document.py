@@ -86,6 +86,7 @@ from gearcm.pipelines.report.figures import (
     fig_roc,
     fig_spectrum,
     healthy_cracked_pair,
+    report_channel,
 )
 from gearcm.pipelines.report.summary import (
     METRIC_KEYS,
@@ -236,13 +237,13 @@ def write_report(
                     "revolution",
                     f"{base}: acceleration over one shaft revolution, healthy vs cracked, with the "
                     "crack window (crack angle + recovery) shaded.",
-                    lambda: fig_revolution(base, healthy, cracked),
+                    lambda: fig_revolution(base, healthy, cracked, report_channel(cracked, provenance)),
                 )
                 figs.add(
                     "spectrum",
                     f"{base}: amplitude spectra with the mesh harmonics (teeth x shaft frequency) and "
                     "±1-3 shaft-order sidebands.",
-                    lambda: fig_spectrum(base, healthy, cracked),
+                    lambda: fig_spectrum(base, healthy, cracked, report_channel(cracked, provenance)),
                 )
                 figs.add(
                     "components",

@@ -20,8 +20,9 @@ from gearcm.detect.metrics import BootstrapParams, roc_auc
 from gearcm.features.methods import WindowFeatures
 from gearcm.pipelines.common import atomic_output
 from gearcm.pipelines.config import FeaturesSection
+from gearcm.pipelines.errors import DataError
 from gearcm.pipelines.report.tables import condition_header
-from gearcm.pipelines.stages.features import shaft_and_teeth
+from gearcm.pipelines.stages.features import analysed_channels, shaft_and_teeth
 
 
 def _render(draw) -> tuple[str, Any]:
@@ -147,24 +148,41 @@ def _meta_float(recording, record: str, key: str) -> float:
     return float(json.loads(recording.metadata[record][key]))
 
 
-def _shaft_angle(recording) -> np.ndarray:
-    """The shaft angle [rad] per acceleration sample: the recorded channel, else (a real
+def _features_section(provenance) -> FeaturesSection:
+    values = json.loads(provenance.get("gearcm.features_config", "{}") or "{}")
+    return FeaturesSection(**values) if values else FeaturesSection()
+
+
+def report_channel(recording, provenance) -> str:
+    """The channel the signal figures draw: the first one the features were computed on
+    (``acceleration`` for simulated recordings, e.g. ``sensor_1`` for a multi-sensor import);
+    ``acceleration`` when the recorded config names no channel of this recording."""
+    try:
+        return analysed_channels(recording, _features_section(provenance), "a report recording")[0]
+    except DataError:
+        if "acceleration" in recording.signals:
+            return "acceleration"
+        raise
+
+
+def _shaft_angle(recording, channel: str) -> np.ndarray:
+    """The shaft angle [rad] per sample of ``channel``: the recorded channel, else (a real
     recording without one) the nominal speed times time."""
     if "shaft_angle" in recording.signals:
         return np.asarray(recording.signals["shaft_angle"].samples, dtype=float)
-    signal = recording.signals["acceleration"]
+    signal = recording.signals[channel]
     shaft = shaft_and_teeth(recording, "the recording")[0]
     return 2 * np.pi * shaft * np.arange(len(signal.samples)) / signal.sample_rate
 
 
-def fig_revolution(base, healthy, cracked):
+def fig_revolution(base, healthy, cracked, channel: str = "acceleration"):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(9, 3.5))
     teeth = shaft_and_teeth(cracked, "the cracked recording")[1]
     for rec, label, color in ((healthy, "healthy", "tab:blue"), (cracked, "cracked", "tab:red")):
-        theta = _shaft_angle(rec)
-        acc = np.asarray(rec.signals["acceleration"].samples, dtype=float)
+        theta = _shaft_angle(rec, channel)
+        acc = np.asarray(rec.signals[channel].samples, dtype=float)
         turn = np.floor((theta - theta[0]) / (2 * np.pi))
         k = 1 if np.any(turn == 1) else 0
         take = turn == k
@@ -178,20 +196,20 @@ def fig_revolution(base, healthy, cracked):
         ax.axvspan(start, min(start + width, 360.0), color="orange", alpha=0.3, label="crack window")
     ax.set_xlim(0, 360)
     ax.set_xlabel("shaft angle in the revolution [deg]")
-    ax.set_ylabel(f"acceleration [{cracked.signals['acceleration'].unit}]")
+    ax.set_ylabel(f"{channel} [{cracked.signals[channel].unit}]")
     ax.set_title(f"{base}: one revolution, healthy vs cracked")
     ax.legend(loc="upper right", fontsize=8)
     return fig
 
 
-def fig_spectrum(base, healthy, cracked):
+def fig_spectrum(base, healthy, cracked, channel: str = "acceleration"):
     import matplotlib.pyplot as plt
 
     shaft, teeth = shaft_and_teeth(cracked, "the cracked recording")
     mesh = teeth * shaft
     fig, ax = plt.subplots(figsize=(9, 3.8))
     for rec, label, color in ((healthy, "healthy", "tab:blue"), (cracked, "cracked", "tab:red")):
-        sig = rec.signals["acceleration"]
+        sig = rec.signals[channel]
         x = np.asarray(sig.samples, dtype=float)
         x = x - x.mean()
         amp = np.abs(np.fft.rfft(x * np.hanning(x.size))) * 2.0 / np.hanning(x.size).sum()
@@ -219,12 +237,11 @@ def fig_spectrum(base, healthy, cracked):
 def _components(provenance, recordings):
     from dataclasses import replace
 
-    values = json.loads(provenance.get("gearcm.features_config", "{}") or "{}")
-    section = FeaturesSection(**values) if values else FeaturesSection()
+    section = _features_section(provenance)
     params = replace(section.params(), methods=("mrdmd", "wavelet"))
     out = []
     for rec in recordings:
-        sig = rec.signals[section.signal]
+        sig = rec.signals[report_channel(rec, provenance)]
         shaft, teeth = shaft_and_teeth(rec, "a report recording")
         calc = WindowFeatures(params, sig.sample_rate, shaft, teeth)
         window = np.asarray(sig.samples[: calc.length], dtype=float)
@@ -233,7 +250,7 @@ def _components(provenance, recordings):
     return out
 
 
-def _saved_components(components_dir, base, recordings):
+def _saved_components(components_dir, base, recordings, channel: str = "acceleration"):
     """Window 0 of each method from ``components/<recording>.npz`` of both recordings, or None."""
     if components_dir is None:
         return None
@@ -246,7 +263,7 @@ def _saved_components(components_dir, base, recordings):
             comps = {m: np.asarray(data[m][0], dtype=float) for m in ("mrdmd", "wavelet") if m in data.files}
         if not comps:
             return None
-        sig = rec.signals["acceleration"]
+        sig = rec.signals[channel]
         out.append((comps, sig.sample_rate, shaft_and_teeth(rec, "a report recording")[0]))
     return out
 
@@ -254,7 +271,10 @@ def _saved_components(components_dir, base, recordings):
 def fig_components(base, healthy, cracked, provenance, components_dir=None):
     import matplotlib.pyplot as plt
 
-    pair = _saved_components(components_dir, base, [healthy, cracked]) or _components(provenance, [healthy, cracked])
+    channel = report_channel(cracked, provenance)
+    pair = _saved_components(components_dir, base, [healthy, cracked], channel) or _components(
+        provenance, [healthy, cracked]
+    )
     (h, rate, shaft), (c, _, _) = pair
     methods = [m for m in ("mrdmd", "wavelet") if m in h and m in c]
     levels = max(h[m].shape[0] for m in methods)
