@@ -259,7 +259,7 @@ def main() -> None:
     t.add_argument("--condition", default="load_percent")
     t.add_argument("--no-condition", action="store_true")
     t.add_argument("--detectors", default=",".join(NOVELTY + SUPERVISED))
-    t.add_argument("--feature-sets", default=",".join(SETS))
+    t.add_argument("--feature-sets", nargs="+", default=list(SETS), help="feature sets, space-separated")
     t.add_argument("--figure", type=Path)
     t.add_argument("--show", default="mahalanobis/mrdmd")
     args = parser.parse_args()
@@ -271,7 +271,7 @@ def main() -> None:
             args.train,
             None if args.no_condition else args.condition,
             args.detectors.split(","),
-            args.feature_sets.split(","),
+            args.feature_sets,
             args.figure,
             args.show,
         )

@@ -30,7 +30,9 @@ So a detector on ``wavelet`` combines the wavelet features of every channel, and
 "+"-joined union such as "wavelet+tsa" or "sensor_1.wavelet+sensor_3.tsa", a set narrowed
 to some per-level features, ``"<set>:<feature>,..."`` (e.g.
 "mrdmd:sideband_amplitude,damage_index": the ``mrdmd.<level>.sideband_amplitude`` and
-``mrdmd.<level>.damage_index`` columns of every level; "sensor_1.mrdmd:damage_index"), or
+``mrdmd.<level>.damage_index`` columns of every level; "sensor_1.mrdmd:damage_index"), a
+set without some per-level features, ``"<set>:-<feature>,..."`` (e.g.
+"wavelet:-dominant_frequency,-dominant_order": every wavelet column but the argmax ones), or
 an explicit list of columns.
 
 NaN policy: :func:`select` returns the values as float64 with NaN kept and +-inf turned
@@ -132,12 +134,14 @@ def feature_sets(frame: pd.DataFrame) -> dict[str, list[str]]:
     return sets
 
 
-def feature_set_parts(feature_set: str) -> list[tuple[str | None, str, tuple[str, ...]]]:
+def feature_set_parts(feature_set: str) -> list[tuple[str | None, str, tuple[str, ...], tuple[str, ...]]]:
     """The parts of a feature-set name, checked for syntax only (not against a table).
 
     Returns, per "+"-joined part, (channel or None, set name or "all", the per-level
-    features it is narrowed to, () for all): "sensor_1.mrdmd:damage_index" ->
-    [("sensor_1", "mrdmd", ("damage_index",))]. Raises ValueError naming the part at fault.
+    features it is narrowed to (() for all), the per-level features it leaves out):
+    "sensor_1.mrdmd:damage_index" -> [("sensor_1", "mrdmd", ("damage_index",), ())],
+    "wavelet:-dominant_order" -> [(None, "wavelet", (), ("dominant_order",))]. Raises
+    ValueError naming the part at fault (also for a part that both keeps and leaves out).
     """
     parts = []
     for part in str(feature_set).split("+"):
@@ -151,10 +155,17 @@ def feature_set_parts(feature_set: str) -> list[tuple[str | None, str, tuple[str
             )
         if dot and (problem := channel_name_problem(channel)) is not None:
             raise ValueError(f"feature set {name!r}: {problem}")
-        keep = tuple(dict.fromkeys(f.strip() for f in narrowed.split(",") if f.strip()))
-        if colon and not keep:
+        listed = tuple(dict.fromkeys(f.strip() for f in narrowed.split(",") if f.strip()))
+        if colon and (not listed or not all(f.lstrip("-").strip() for f in listed)):
             raise ValueError(f"feature set {part.strip()!r}: name at least one feature after ':'")
-        parts.append((channel if dot else None, set_name, keep))
+        drop = tuple(f[1:].strip() for f in listed if f.startswith("-"))
+        keep = tuple(f for f in listed if not f.startswith("-"))
+        if keep and drop:
+            raise ValueError(
+                f"feature set {part.strip()!r}: either keep features ('set:a,b') or leave them out "
+                "('set:-a,-b'), not both"
+            )
+        parts.append((channel if dot else None, set_name, keep, drop))
     return parts
 
 
@@ -170,7 +181,7 @@ def resolve_feature_set(frame: pd.DataFrame, feature_set: str | Sequence[str]) -
         channels = feature_channels(frame)
         everything = feature_columns(frame)
         columns: list[str] = []
-        for channel, name, keep in feature_set_parts(feature_set):
+        for channel, name, keep, drop in feature_set_parts(feature_set):
             if channel is not None and channel not in channels:
                 raise ValueError(
                     f"feature set {channel}.{name}: the table has no channel {channel!r}; "
@@ -182,6 +193,8 @@ def resolve_feature_set(frame: pd.DataFrame, feature_set: str | Sequence[str]) -
                 chosen = sets[name if channel is None else f"{channel}.{name}"]
             if keep:
                 chosen = [c for c in chosen if c.rsplit(".", 1)[-1] in keep]
+            if drop:
+                chosen = [c for c in chosen if c.rsplit(".", 1)[-1] not in drop]
             columns += chosen
         return list(dict.fromkeys(columns))
     columns = list(feature_set)

@@ -165,3 +165,38 @@ def test_a_set_narrowed_to_level_features_keeps_only_those_columns():
         "mrdmd.1.energy",
         "wavelet.1.sideband_amplitude",
     ]
+
+
+def test_a_set_can_leave_out_level_features():
+    import pandas as pd
+
+    from gearcm.detect.features import resolve_feature_set
+    from gearcm.pipelines.config import DetectSection
+
+    frame = pd.DataFrame(
+        columns=[
+            "recording_id",
+            "wavelet.1.energy",
+            "wavelet.1.dominant_order",
+            "wavelet.2.dominant_frequency",
+            "wavelet.approx.kurtosis",
+            "mrdmd.1.dominant_order",
+        ]
+    )
+    assert resolve_feature_set(frame, "wavelet:-dominant_frequency,-dominant_order") == [
+        "wavelet.1.energy",
+        "wavelet.approx.kurtosis",
+    ]
+    # the exclusion is per part: the mrdmd part keeps its argmax column
+    assert resolve_feature_set(frame, "wavelet:-dominant_order+mrdmd") == [
+        "wavelet.1.energy",
+        "wavelet.2.dominant_frequency",
+        "wavelet.approx.kurtosis",
+        "mrdmd.1.dominant_order",
+    ]
+    for bad in ("wavelet:energy,-dominant_order", "wavelet:-", "wavelet:"):
+        with pytest.raises(ValueError, match="wavelet"):
+            resolve_feature_set(frame, bad)
+    assert DetectSection(feature_sets=["sensor_1.wavelet:-dominant_order"]).feature_sets == [
+        "sensor_1.wavelet:-dominant_order"
+    ]
