@@ -91,6 +91,8 @@ import scipy.signal
 from numba import njit
 from numpy.lib.stride_tricks import sliding_window_view
 
+from gearcm.checks import in_interval, integer, non_negative, positive
+
 __all__ = ["OrderTrackingParams", "ShaftAngleEstimate", "track_shaft_angle", "ridge_path"]
 
 TWO_PI = 2.0 * np.pi
@@ -170,26 +172,22 @@ class OrderTrackingParams:
     require_sidebands: bool = False
 
     def __post_init__(self) -> None:
-        if self.mesh_harmonic is not None and not _is_int(self.mesh_harmonic, 1):
-            raise ValueError(f"mesh_harmonic must be an integer >= 1 or None, got {self.mesh_harmonic!r}")
+        if self.mesh_harmonic is not None:
+            integer("mesh_harmonic", self.mesh_harmonic, 1)
         for name in ("max_harmonic", "zero_padding", "demodulation_passes"):
-            if not _is_int(getattr(self, name), 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        _check_range("search_band", self.search_band, 0.0, 1.0, "in (0, 1)")
-        _check_range("hop_fraction", self.hop_fraction, 0.0, 1.0, "in (0, 1]", upper_open=False)
-        _check_range("lowpass_fraction", self.lowpass_fraction, 0.0, 1.0, "in (0, 1)")
-        _check_range("max_edge_fraction", self.max_edge_fraction, 0.0, 1.0, "in [0, 1]", False, False)
-        _check_range("min_line_fraction", self.min_line_fraction, 0.0, 1.0, "in [0, 1)", False)
-        if not (_finite(self.frame_revolutions) and self.frame_revolutions >= 2.0):
-            raise ValueError(f"frame_revolutions must be >= 2, got {self.frame_revolutions!r}")
+            integer(name, getattr(self, name), 1)
+        in_interval("search_band", self.search_band, 0.0, 1.0, strict=True)
+        in_interval("hop_fraction", self.hop_fraction, 0.0, 1.0, closed="high", strict=True)
+        in_interval("lowpass_fraction", self.lowpass_fraction, 0.0, 1.0, strict=True)
+        in_interval("max_edge_fraction", self.max_edge_fraction, 0.0, 1.0, closed="both", strict=True)
+        in_interval("min_line_fraction", self.min_line_fraction, 0.0, 1.0, closed="low", strict=True)
+        in_interval("frame_revolutions", self.frame_revolutions, 2.0, math.inf, closed="low", strict=True)
         for name in ("min_ridge_strength_db", "jump_penalty_db"):
-            value = getattr(self, name)
-            if not (_finite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+            non_negative(name, getattr(self, name), strict=True)
         if not isinstance(self.require_sidebands, (bool, np.bool_)):
             raise ValueError(f"require_sidebands must be True or False, got {self.require_sidebands!r}")
-        if self.order_check_db is not None and not (_finite(self.order_check_db) and self.order_check_db >= 0):
-            raise ValueError(f"order_check_db must be a finite number >= 0 or None, got {self.order_check_db!r}")
+        if self.order_check_db is not None:
+            non_negative("order_check_db", self.order_check_db, strict=True)
 
 
 @dataclass(frozen=True)
@@ -215,22 +213,6 @@ class ShaftAngleEstimate:
     mesh_harmonic: int
     ridge_strength_db: float
     mean_shaft_frequency: float
-
-
-def _finite(value) -> bool:
-    """A finite real number (Python or numpy; bool passes as 0 / 1)."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value)
-
-
-def _is_int(value, least: int) -> bool:
-    """An integer (not bool) >= least."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and bool(value >= least)
-
-
-def _check_range(name, value, lo, hi, text, lower_open=True, upper_open=True) -> None:
-    ok = _finite(value) and (value > lo if lower_open else value >= lo) and (value < hi if upper_open else value <= hi)
-    if not ok:
-        raise ValueError(f"{name} must be {text}, got {value!r}")
 
 
 # ----------------------------------------------------------------------------- ridge
@@ -321,9 +303,8 @@ def ridge_path(score: np.ndarray, jump_penalty: float) -> np.ndarray:
         raise ValueError(f"score must be a (frames, bins) array, got shape {s.shape}")
     if not np.all(np.isfinite(s)):
         raise ValueError("score must be finite")
-    if not (_finite(jump_penalty) and jump_penalty >= 0):
-        raise ValueError(f"jump_penalty must be a finite number >= 0, got {jump_penalty!r}")
-    return _viterbi(np.ascontiguousarray(s), float(jump_penalty))
+    penalty = non_negative("jump_penalty", jump_penalty, strict=True)
+    return _viterbi(np.ascontiguousarray(s), penalty)
 
 
 @dataclass(frozen=True)
@@ -633,11 +614,9 @@ def _check_signal(signal, sample_rate, nominal_shaft_frequency, teeth):
         raise ValueError(f"signal must be one-dimensional with >= 2 samples, got shape {x.shape}")
     if not np.all(np.isfinite(x)):
         raise ValueError("signal holds NaN or infinite values")
-    for name, value in (("sample_rate", sample_rate), ("nominal_shaft_frequency", nominal_shaft_frequency)):
-        if not (_finite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive number (Hz), got {value!r}")
-    if not _is_int(teeth, 1):
-        raise ValueError(f"teeth must be an integer >= 1, got {teeth!r}")
+    positive("sample_rate", sample_rate, strict=True, unit="Hz")
+    positive("nominal_shaft_frequency", nominal_shaft_frequency, strict=True, unit="Hz")
+    integer("teeth", teeth, 1)
     return x
 
 

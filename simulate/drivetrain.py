@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .checks import finite, non_negative, positive
+from gearcm.checks import finite, non_negative, positive
 from .wind import (
     _DEG_TO_RAD,
     NREL5MW,

@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import finite, integer, non_negative, positive
+from gearcm.checks import finite, integer, non_negative, positive
 
 #: Default number of grid points over one revolution (at least 32 per period of max_order).
 DEFAULT_GRID_POINTS = 2**14

@@ -90,7 +90,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, freqz, lfilter, oaconvolve, sosfiltfilt
 
-from .checks import finite, non_negative, positive
+from gearcm.checks import finite, non_negative, positive
 
 __all__ = [
     "StructuralMode",

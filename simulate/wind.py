@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-from .checks import positive
+from gearcm.checks import positive
 
 __all__ = [
     "TURBULENCE_REFERENCE_INTENSITY",

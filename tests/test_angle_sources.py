@@ -255,7 +255,7 @@ def test_the_order_tracking_table_is_the_libraries_params():
     assert list(OrderTrackingSection.model_fields) == [f.name for f in fields(OrderTrackingParams)]
     assert OrderTrackingSection().params() == OrderTrackingParams()
     assert section(tsa={"order_tracking": {"mesh_harmonic": 2}}).tsa.tracking_params().mesh_harmonic == 2
-    with pytest.raises(ConfigError, match="frame_revolutions must be >= 2") as error:
+    with pytest.raises(ConfigError, match="frame_revolutions must be a finite number >= 2, got 1.5") as error:
         parse_config({"features": {"tsa": {"order_tracking": {"frame_revolutions": 1.5}}}})
     assert error.value.field == "features.tsa.order_tracking.frame_revolutions"
     with pytest.raises(ConfigError) as error:

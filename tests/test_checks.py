@@ -1,4 +1,4 @@
-"""The shared scalar checks of gearcm.simulate.checks: values, type rules and messages."""
+"""The shared scalar checks of gearcm.checks: values, type rules and messages."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from gearcm.simulate.checks import finite, integer, non_negative, positive
+from gearcm.checks import finite, in_interval, integer, non_negative, positive
 
 REAL_CHECKS = [finite, positive, non_negative]
 
@@ -72,3 +72,32 @@ def test_integer():
         integer("teeth", 1, 2)
     with pytest.raises(ValueError, match=r"^seed must be an integer >= 0, got -1$"):
         integer("seed", -1, 0)
+
+
+@pytest.mark.parametrize(
+    ("closed", "inside", "outside"),
+    [
+        ("neither", [0.5], [0.0, 1.0]),
+        ("low", [0.0, 0.5], [1.0]),
+        ("high", [0.5, 1.0], [0.0]),
+        ("both", [0.0, 0.5, 1.0], [-1e-12, 1.0 + 1e-12]),
+    ],
+)
+def test_an_interval_keeps_its_ends_as_asked(closed, inside, outside):
+    for value in inside:
+        assert in_interval("fraction", value, 0.0, 1.0, closed=closed) == value
+    for value in outside:
+        with pytest.raises(ValueError, match=r"^fraction must be a finite number in [\[(]0, 1[\])], got "):
+            in_interval("fraction", value, 0.0, 1.0, closed=closed)
+
+
+def test_an_interval_open_above_reads_as_a_bound_and_keeps_the_type_rules():
+    assert in_interval("frames", 2, 2.0, math.inf, closed="low") == 2.0
+    with pytest.raises(ValueError, match=r"^frames must be a finite number >= 2, got 1.5$"):
+        in_interval("frames", 1.5, 2.0, math.inf, closed="low")
+    with pytest.raises(ValueError, match=r"^frames must be a finite number > 2, got nan$"):
+        in_interval("frames", math.nan, 2.0, math.inf)
+    with pytest.raises(ValueError, match="frames"):
+        in_interval("frames", True, 0.0, math.inf, strict=True)
+    with pytest.raises(ValueError, match="closed"):
+        in_interval("frames", 3.0, 2.0, math.inf, closed="left")

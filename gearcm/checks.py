@@ -1,4 +1,8 @@
-"""Checks of scalar arguments, shared by the simulate modules: one set of messages and type rules.
+"""Checks of scalar arguments, shared by the pure packages: one set of messages and type rules.
+
+Used by :mod:`gearcm.simulate` (wind, drivetrain, path, manufacturing, tooth stiffness) and
+:mod:`gearcm.features` (order tracking). It lives beside the notebook API, not in either
+package, so that importing it loads neither.
 
 Each check takes the name of the field or argument and its value, and returns the value as a
 Python ``float`` (or ``int``), or raises ``ValueError`` with a message that starts with the
@@ -8,11 +12,11 @@ name and says what was expected and what was given, e.g.
 The real-number checks have two type rules:
 
 * default (``strict=False``): whatever ``float()`` converts -- Python and numpy numbers,
-  0-d arrays, ``bool`` and numeric strings -- the rule of :mod:`.wind`, :mod:`.drivetrain`
-  and :mod:`.path`;
+  0-d arrays, ``bool`` and numeric strings -- the rule of ``simulate.wind``,
+  ``simulate.drivetrain`` and ``simulate.path``;
 * ``strict=True``: only real numbers (:class:`numbers.Real`: ``int``, ``float``, numpy
   integers and floats, ``fractions.Fraction``), never ``bool`` or a string -- the rule of
-  :mod:`.manufacturing` and :mod:`.tooth_stiffness`.
+  ``simulate.manufacturing``, ``simulate.tooth_stiffness`` and ``features.order_tracking``.
 
 Pure: no I/O, no state. Python functions: numba-compiled code does not call them (the
 callers check their arguments before entering a kernel).
@@ -25,7 +29,7 @@ import numbers
 import operator
 from collections.abc import Callable
 
-__all__ = ["finite", "integer", "non_negative", "positive"]
+__all__ = ["finite", "in_interval", "integer", "non_negative", "positive"]
 
 
 def _message(name: str, expected: str, value: object, unit: str) -> str:
@@ -162,3 +166,46 @@ def integer(name: str, value: object, minimum: int) -> int:
     if number < minimum:
         raise ValueError(_message(name, expected, value, ""))
     return number
+
+
+def in_interval(
+    name: str,
+    value: object,
+    low: float,
+    high: float,
+    *,
+    closed: str = "neither",
+    strict: bool = False,
+    unit: str = "",
+) -> float:
+    """Check that ``value`` is a finite real number in an interval from ``low`` to ``high``.
+
+    ``closed`` says which ends belong to it: "neither" (low, high), "low" [low, high),
+    "high" (low, high] or "both" [low, high]; ``high`` may be ``math.inf`` (then "low" reads
+    ">= low"). The type rules and the result are those of :func:`finite`.
+
+    Examples
+    --------
+    >>> in_interval("search_band", 0.15, 0.0, 1.0)
+    0.15
+    >>> in_interval("hop_fraction", 1.5, 0.0, 1.0, closed="high")
+    Traceback (most recent call last):
+    ...
+    ValueError: hop_fraction must be a finite number in (0, 1], got 1.5
+    >>> in_interval("frame_revolutions", 1.0, 2.0, math.inf, closed="low")
+    Traceback (most recent call last):
+    ...
+    ValueError: frame_revolutions must be a finite number >= 2, got 1.0
+    """
+    if closed not in ("neither", "low", "high", "both"):
+        raise ValueError(f"closed must be 'neither', 'low', 'high' or 'both', got {closed!r}")
+    low_in, high_in = closed in ("low", "both"), closed in ("high", "both")
+    if math.isinf(high):
+        expected = f"a finite number {'>=' if low_in else '>'} {low:g}"
+    else:
+        expected = f"a finite number in {'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+
+    def accept(number: float) -> bool:
+        return (number >= low if low_in else number > low) and (number <= high if high_in else number < high)
+
+    return _real(name, value, expected, strict, unit, accept)
