@@ -960,10 +960,9 @@ def per_scenario_table(scores: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFram
 
 
 def _sort_key(value):
-    try:
-        return (0, float(value), "")
-    except (TypeError, ValueError):
-        return (1, 0.0, str(value))
+    """Numbers (as :func:`detect.groups.label_number` reads them) ascending, then text."""
+    number = value if isinstance(value, int | float) and math.isfinite(value) else label_number(str(value))
+    return (1, 0.0, str(value)) if number is None else (0, float(number), "")
 
 
 def metric_by(
