@@ -57,6 +57,7 @@ import numpy as np
 from numba import njit
 
 from gearcm.checks import finite, non_negative, positive
+
 from .wind import (
     _DEG_TO_RAD,
     NREL5MW,

@@ -99,6 +99,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gearcm.checks import finite, non_negative, positive
+
 from .params import GearPairPhysical, ToothCrack
 
 __all__ = [
